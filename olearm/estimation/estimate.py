@@ -1,0 +1,106 @@
+"""Estimate: joint angles over time with their uncertainty, and CSV / OpenSim .mot export."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from olearm.errors import OlearmError, UnknownNameError
+from olearm.recording import atomic_write_text
+
+__all__ = ["Estimate"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The tracked joint state.
+
+    Attributes:
+        t: times [s], (n,).
+        q: joint angles [rad], (n, nq).
+        q_sd: their standard deviations [rad], (n, nq) (NaN where the method gives none).
+        qd: joint rates [rad/s], (n, nq) (NaN where the method gives none).
+        joint_names: joint names.
+        method: "ekf", "smoother", "paper", ...
+        nis: normalised innovation squared per step (n,) (NaN if not applicable).
+        dof: measurement rows per step (n,).
+        innovation: innovations (n, 12) [OLE rad (3), accel m/s² (9)].
+        rejected: gated blocks per step (n, 6).
+        counts: summary counts (gated blocks per sensor, saturated samples, ...).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    q_sd: np.ndarray
+    qd: np.ndarray
+    joint_names: tuple[str, ...]
+    method: str
+    nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dof: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    innovation: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
+    rejected: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), bool))
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def q_deg(self) -> np.ndarray:
+        """Joint angles [deg]."""
+        return np.rad2deg(self.q)
+
+    def joint(self, name: str) -> np.ndarray:
+        """One joint's angle over time [rad]."""
+        if name not in self.joint_names:
+            raise UnknownNameError("joint", name, list(self.joint_names))
+        return self.q[:, self.joint_names.index(name)]
+
+    def segment_orientations(self, arm: object, frames: tuple[str, ...] = ("upper_arm", "forearm", "hand")) -> dict[str, np.ndarray]:
+        """R_world_segment over time for each named frame, (n, 3, 3) each."""
+        from olearm.model import ArmModel
+
+        if not isinstance(arm, ArmModel):
+            raise OlearmError("segment_orientations needs an ArmModel")
+        out = {f: np.empty((self.t.size, 3, 3)) for f in frames}
+        for i in range(self.t.size):
+            Ts = arm.frame_placements(self.q[i], frames)
+            for f, T in zip(frames, Ts, strict=True):
+                out[f][i] = T[:3, :3]
+        return out
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write ``t,<joint>_deg...,<joint>_sd_deg...`` atomically."""
+        names = [f"{j}_deg" for j in self.joint_names] + [f"{j}_sd_deg" for j in self.joint_names]
+        buf = io.StringIO()
+        buf.write(",".join(["t", *names]) + "\n")
+        data = np.column_stack([self.t, np.rad2deg(self.q), np.rad2deg(self.q_sd)])
+        np.savetxt(buf, data, delimiter=",", fmt="%.6f")
+        atomic_write_text(path, buf.getvalue())
+
+    def to_mot(self, path: str | Path, name: str = "olearm") -> None:
+        """Write an OpenSim motion (.mot) file, angles in degrees, atomically."""
+        buf = io.StringIO()
+        buf.write(f"{name}\nversion=1\nnRows={self.t.size}\nnColumns={1 + len(self.joint_names)}\n")
+        buf.write("inDegrees=yes\nendheader\n")
+        buf.write("\t".join(["time", *self.joint_names]) + "\n")
+        np.savetxt(buf, np.column_stack([self.t, np.rad2deg(self.q)]), delimiter="\t", fmt="%.6f")
+        atomic_write_text(path, buf.getvalue())
+
+    @classmethod
+    def read_csv(cls, path: str | Path) -> Estimate:
+        """Read what :meth:`to_csv` wrote."""
+        p = Path(path)
+        try:
+            header = p.read_text().splitlines()[0].split(",")
+            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError, IndexError) as exc:
+            raise OlearmError(f"cannot read estimate {p}: {exc}") from exc
+        if not header or header[0] != "t":
+            raise OlearmError(f"{p}: first column must be 't'")
+        joints = tuple(h[: -len("_deg")] for h in header[1:] if h.endswith("_deg") and not h.endswith("_sd_deg"))
+        nj = len(joints)
+        if data.shape[1] not in (1 + nj, 1 + 2 * nj):
+            raise OlearmError(f"{p}: expected {1 + 2 * nj} columns, got {data.shape[1]}")
+        sd = np.deg2rad(data[:, 1 + nj : 1 + 2 * nj]) if data.shape[1] == 1 + 2 * nj else np.full((data.shape[0], nj), np.nan)
+        q = np.deg2rad(data[:, 1 : 1 + nj])
+        return cls(data[:, 0], q, sd, np.full_like(q, np.nan), joints, "file")

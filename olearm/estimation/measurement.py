@@ -1,0 +1,119 @@
+"""Measurement model of the tracker on the arm model, with analytic Jacobians.
+
+State x = [q, v, a] (joint angles [rad], rates [rad/s], accelerations [rad/s²]).
+Measurements: the OLE joint angles (h = q_j) and, per module, the specific force in the
+sensor frame (LOCAL frame of the Pinocchio sensor frame)::
+
+    f = a_lin + ω × v_lin - Rᵀ g
+
+where v_lin, ω and a_lin (the spatial acceleration's linear part) are the frame's LOCAL
+velocity and acceleration: a_lin + ω × v_lin is the classical acceleration of the sensor
+point. Partial derivatives come from Pinocchio's kinematics derivatives
+(``computeForwardKinematicsDerivatives`` once, then ``getFrameAccelerationDerivatives``
+per frame), so one kinematics pass gives h(x) and H(x).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.model import GRAVITY_WORLD, ArmModel
+
+__all__ = ["SensorModel"]
+
+_LOCAL = pin.ReferenceFrame.LOCAL
+
+
+def _skew_pair(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The 3x6 matrix [ [w]x, -[v]x ]: maps (dv, dw) to w x dv - v x dw."""
+    w0, w1, w2 = w
+    v0, v1, v2 = v
+    return np.array(
+        [
+            [0.0, -w2, w1, 0.0, v2, -v1],
+            [w2, 0.0, -w0, -v2, 0.0, v0],
+            [-w1, w0, 0.0, v1, -v0, 0.0],
+        ]
+    )
+
+
+def _skew(g: np.ndarray) -> np.ndarray:
+    g0, g1, g2 = g
+    return np.array([[0.0, -g2, g1], [g2, 0.0, -g0], [-g1, g0, 0.0]])
+
+
+class SensorModel:
+    """Specific force of the three modules and its Jacobian w.r.t. (q, v, a).
+
+    Args:
+        arm: the arm model (its own Pinocchio data is used).
+        frames: sensor frame names.
+    """
+
+    def __init__(self, arm: ArmModel, frames: tuple[str, ...] = SENSOR_FRAMES) -> None:
+        self.arm = arm
+        self.model = arm.model
+        self.data = arm.model.createData()
+        self.frames = frames
+        self.frame_ids = [arm.frame_id(f) for f in frames]
+        self.nq = arm.nq
+
+    def specific_force(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """f per frame, (len(frames), 3) [m/s²] (no Jacobian; one kinematics pass)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v, a)
+        out = np.empty((len(self.frames), 3))
+        for k, fid in enumerate(self.frame_ids):
+            M = pin.updateFramePlacement(model, data, fid)
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, _LOCAL)
+            out[k] = acc.linear - M.rotation.T @ GRAVITY_WORLD
+        return out
+
+    def specific_force_jacobian(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """f and df/dx.
+
+        Returns:
+            f of shape (3 * len(frames),) [m/s²] and H of shape (3 * len(frames), 3 nq),
+            columns ordered [q, v, a].
+        """
+        model, data, nq = self.model, self.data, self.nq
+        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+        nf = len(self.frames)
+        f = np.empty(3 * nf)
+        H = np.empty((3 * nf, 3 * nq))
+        for k, fid in enumerate(self.frame_ids):
+            v_dq, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL)
+            M = pin.updateFramePlacement(model, data, fid)
+            vel = pin.getFrameVelocity(model, data, fid, _LOCAL)
+            acc = pin.getFrameAcceleration(model, data, fid, _LOCAL)
+            w, vl = vel.angular, vel.linear
+            g_s = M.rotation.T @ GRAVITY_WORLD
+            A = _skew_pair(w, vl)
+            r = slice(3 * k, 3 * k + 3)
+            f[r] = acc.linear + A[:, :3] @ vl - g_s
+            H[r, :nq] = a_dq[:3] + A @ v_dq - _skew(g_s) @ a_da[3:]
+            H[r, nq : 2 * nq] = a_dv[:3] + A @ a_da
+            H[r, 2 * nq :] = a_da[:3]
+        return f, H
+
+    def specific_force_jacobian_fd(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, eps: float = 1e-6
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """f and df/dx by central finite differences (2 x 3nq kinematics passes)."""
+        x = np.concatenate([q, v, a])
+        nq = self.nq
+
+        def h(xx: np.ndarray) -> np.ndarray:
+            return self.specific_force(xx[:nq], xx[nq : 2 * nq], xx[2 * nq :]).ravel()
+
+        f0 = h(x)
+        H = np.empty((f0.size, x.size))
+        for i in range(x.size):
+            dx = np.zeros_like(x)
+            dx[i] = eps
+            H[:, i] = (h(x + dx) - h(x - dx)) / (2 * eps)
+        return f0, H

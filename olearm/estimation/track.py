@@ -1,0 +1,112 @@
+"""``olearm.track``: recording -> joint state, by EKF, RTS smoother or the paper's method."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from olearm.calibration import Measurements, SubjectCalibration
+from olearm.errors import OlearmError, UnknownNameError
+from olearm.estimation.ekf import EkfConfig, FilterRun, run_ekf
+from olearm.estimation.estimate import Estimate
+from olearm.estimation.smoother import rts_smooth
+from olearm.model import ArmModel
+from olearm.recording import Recording
+
+__all__ = ["METHODS", "track", "track_measurements"]
+
+METHODS = ("ekf", "smoother", "paper", "ekf_naive")
+
+
+def _counts(run: FilterRun) -> dict[str, int]:
+    names = ["ole_shoulder", "ole_elbow", "ole_wrist", "accel_upper_arm", "accel_forearm", "accel_hand"]
+    c = {f"gated_{n}": int(v) for n, v in zip(names, run.rejected.sum(axis=0), strict=True)}
+    for n, v in zip(("upper_arm", "forearm", "hand"), run.saturated_skipped, strict=True):
+        c[f"saturated_{n}"] = int(v)
+    c["steps"] = int(run.t.size)
+    return c
+
+
+def track_measurements(
+    meas: Measurements,
+    arm: ArmModel,
+    method: str = "ekf",
+    config: EkfConfig | None = None,
+    *,
+    progress: bool = False,
+    on_step: Callable[[int, np.ndarray], None] | None = None,
+) -> Estimate:
+    """Track calibrated measurements (see :func:`track`)."""
+    if method not in METHODS:
+        raise UnknownNameError("method", method, list(METHODS))
+    nq = arm.nq
+    if method == "paper":
+        from olearm.estimation.paper import paper_method
+
+        return paper_method(meas, arm, progress=progress)
+    run = run_ekf(
+        meas,
+        arm,
+        config,
+        keep_covariances=method == "smoother",
+        naive=method == "ekf_naive",
+        progress=progress,
+        on_step=on_step,
+    )
+    x, sd = run.x, run.sd
+    if method == "smoother":
+        x, sd = rts_smooth(run, arm.lower, arm.upper)
+    return Estimate(
+        t=run.t,
+        q=x[:, :nq].copy(),
+        q_sd=sd[:, :nq].copy(),
+        qd=x[:, nq : 2 * nq].copy(),
+        joint_names=arm.joint_names,
+        method=method,
+        nis=run.nis,
+        dof=run.dof,
+        innovation=run.innovation,
+        rejected=run.rejected,
+        counts=_counts(run),
+    )
+
+
+def track(
+    recording: Recording,
+    arm: ArmModel | None = None,
+    calibration: SubjectCalibration | None = None,
+    method: str = "ekf",
+    config: EkfConfig | None = None,
+    *,
+    progress: bool = False,
+) -> Estimate:
+    """Estimate the 7-DOF joint state of a recording.
+
+    Args:
+        recording: the raw recording.
+        arm: arm model; the default arm of the calibration's side and lengths if None.
+        calibration: the subject's calibration; nominal values if None.
+        method: "ekf" (forward filter), "smoother" (EKF + RTS, offline), "paper" (the
+            paper's eq. 4 + eqs. 6-11 decomposition), or "ekf_naive" (the EKF with
+            finite-difference Jacobians, for benchmarking).
+        config: EKF tuning.
+        progress: show a progress bar.
+
+    Returns:
+        The estimate.
+    """
+    if not isinstance(recording, Recording):
+        raise OlearmError(f"track() needs a Recording, got {type(recording).__name__}")
+    if method not in METHODS:
+        raise UnknownNameError("method", method, list(METHODS))
+    if calibration is None:
+        calibration = SubjectCalibration.nominal(side=recording.meta.side, device=recording.meta.device)
+    if arm is None:
+        arm = ArmModel.default(calibration.side, lengths=calibration.lengths)
+    if arm.side and arm.side != recording.meta.side:
+        raise OlearmError(f"recording is of the {recording.meta.side} arm, the model is {arm.side}")
+    if len(recording) == 0:
+        raise OlearmError("recording is empty: no replies from any node")
+    meas = calibration.apply(recording)
+    return track_measurements(meas, arm, method, config, progress=progress)

@@ -1,0 +1,121 @@
+"""The module's 3-axis accelerometer: counts <-> g, eq. 4 tilt, and its error model.
+
+Defaults are the paper's LIS3LV02DQ in its ±2 g, 12-bit mode: 1024 counts/g, readings
+from -2048 to +2047 counts, saturating at those rails. What it measures is specific force,
+f = R_world_sensorᵀ (a_world_sensor - g_world), in the sensor frame: +1 g along the axis
+pointing up when at rest (see :meth:`olearm.model.ArmModel.specific_force`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from olearm.errors import OlearmError, ShapeError
+
+__all__ = ["STANDARD_GRAVITY", "AccelErrors", "AccelSpec", "pitch_roll"]
+
+STANDARD_GRAVITY = 9.80665
+"""Standard gravity [m/s² per g]."""
+
+
+@dataclass(frozen=True)
+class AccelSpec:
+    """Device constants of the accelerometer.
+
+    Attributes:
+        counts_per_g: sensitivity [counts/g].
+        bits: ADC resolution; readings span -2**(bits-1) .. 2**(bits-1)-1.
+    """
+
+    counts_per_g: float = 1024.0
+    bits: int = 12
+
+    @property
+    def min_count(self) -> int:
+        """Lowest reading (negative rail)."""
+        return -(2 ** (self.bits - 1))
+
+    @property
+    def max_count(self) -> int:
+        """Highest reading (positive rail)."""
+        return 2 ** (self.bits - 1) - 1
+
+    def g_to_counts(self, f_g: np.ndarray) -> np.ndarray:
+        """Specific force [g] -> counts (rounded, clipped at the rails, int64)."""
+        c = np.rint(np.asarray(f_g, dtype=float) * self.counts_per_g)
+        return np.clip(c, self.min_count, self.max_count).astype(np.int64)
+
+    def counts_to_g(self, counts: np.ndarray) -> np.ndarray:
+        """Counts -> specific force [g]."""
+        return np.asarray(counts, dtype=float) / self.counts_per_g
+
+    def saturated(self, counts: np.ndarray) -> np.ndarray:
+        """Boolean mask of readings at either rail."""
+        c = np.asarray(counts)
+        return (c <= self.min_count) | (c >= self.max_count)
+
+
+@dataclass(frozen=True)
+class AccelErrors:
+    """Deterministic accelerometer errors: reading = scale · M · f + bias (all in g).
+
+    Attributes:
+        bias_g: zero-g offset per axis [g], shape (3,).
+        scale: sensitivity factor per axis (1 = nominal), shape (3,).
+        misalignment: cross-axis matrix M (identity = none), shape (3, 3).
+    """
+
+    bias_g: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    scale: np.ndarray = field(default_factory=lambda: np.ones(3))
+    misalignment: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        for name, shape in (("bias_g", (3,)), ("scale", (3,)), ("misalignment", (3, 3))):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != shape:
+                raise ShapeError(name, str(shape), arr.shape)
+            if not np.all(np.isfinite(arr)):
+                raise OlearmError(f"accelerometer {name} has non-finite values")
+            object.__setattr__(self, name, arr)
+        if np.any(self.scale <= 0):
+            raise OlearmError("accelerometer scale factors must be positive")
+
+    @property
+    def gain(self) -> np.ndarray:
+        """The 3x3 map diag(scale) · M from true to measured specific force."""
+        return np.diag(self.scale) @ self.misalignment
+
+    def apply(self, f_g: np.ndarray) -> np.ndarray:
+        """True specific force [g] (..., 3) -> what the device reads [g]."""
+        return np.asarray(f_g, dtype=float) @ self.gain.T + self.bias_g
+
+    def correct(self, reading_g: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`apply`: device reading [g] -> specific force [g]."""
+        return (np.asarray(reading_g, dtype=float) - self.bias_g) @ np.linalg.inv(self.gain).T
+
+
+def pitch_roll(f: np.ndarray, g: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 4: pitch θ = asin(a_z/g), roll φ = asin(a_y/(g cos θ)) [rad].
+
+    Faithful to the paper, including its weaknesses: the arguments are clipped to [-1, 1]
+    (so readings above 1 g saturate the angle), roll is undefined at θ = ±90° (returned as
+    0 there), and pitch cannot tell a segment pointing up from one pointing down.
+
+    Args:
+        f: specific force, shape (..., 3), in units of g (or pass g in the same unit).
+        g: gravity in the unit of f.
+
+    Returns:
+        (pitch, roll) arrays of shape f.shape[:-1].
+    """
+    a = np.asarray(f, dtype=float)
+    if a.shape[-1:] != (3,):
+        raise ShapeError("f", "(..., 3)", a.shape)
+    pitch = np.arcsin(np.clip(a[..., 2] / g, -1.0, 1.0))
+    c = np.cos(pitch)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arg = np.where(c > 1e-9, a[..., 1] / (g * c), 0.0)
+    roll = np.arcsin(np.clip(arg, -1.0, 1.0))
+    return pitch, roll
