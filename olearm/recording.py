@@ -420,7 +420,8 @@ def read_recording(
     """
     p = Path(path)
     try:
-        text = p.read_text(newline="")
+        with open(p, newline="", encoding="utf-8") as fh:
+            text = fh.read()
     except (OSError, UnicodeDecodeError) as exc:
         raise OlearmError(f"cannot read recording {p}: {exc}") from exc
     lines = text.splitlines(keepends=True)

@@ -13,7 +13,7 @@ Error sources (all seeded; see ``docs/simulator.md`` for the reasoning behind ea
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +35,7 @@ __all__ = [
     "Simulation",
     "Truth",
     "sample_subject",
+    "simulate_mocap",
     "simulate_protocol",
     "simulate_trajectory",
 ]
@@ -313,3 +314,56 @@ def simulate_protocol(
             )
         out.append(row)
     return out
+
+
+def simulate_mocap(
+    trial: object,
+    *,
+    seed: int | Sequence[int] = 0,
+    err: SensorErrorModel | None = None,
+    max_samples: int | None = None,
+) -> Simulation:
+    """Synthesize a recording from a real motion clip (:class:`olearm.ue_adl.MocapTrial`).
+
+    The modules see the clip's real segment orientations and real sensor-point
+    accelerations (the glenohumeral centre moves in reality, not in the model); the OLEs
+    see the fitted joint angles; the truth is the fitted joint trajectory. The subject's
+    true calibration is drawn from ``seed`` with the clip's measured segment lengths.
+
+    Args:
+        trial: a MocapTrial.
+        seed: seed of every random draw.
+        err: error magnitudes.
+        max_samples: keep only the first samples (for quick runs).
+
+    Returns:
+        The recording and its truth.
+    """
+    rng = np.random.default_rng(seed)
+    sl = slice(0, max_samples)
+    t = np.asarray(trial.t)[sl]  # type: ignore[attr-defined]
+    t = t - t[0]
+    traj = JointTrajectory(
+        t,
+        np.asarray(trial.q)[sl],  # type: ignore[attr-defined]
+        np.asarray(trial.qd)[sl],  # type: ignore[attr-defined]
+        np.asarray(trial.qdd)[sl],  # type: ignore[attr-defined]
+        JOINT_NAMES,
+        str(trial.name),  # type: ignore[attr-defined]
+    )
+    lengths_d = dict(trial.lengths)  # type: ignore[attr-defined]
+    lengths = SegmentLengths.measured(lengths_d["upper_arm"], lengths_d["forearm"])
+    cal, _ = sample_subject(rng, lengths=lengths, err=err)
+    R = {k: np.asarray(v)[sl] for k, v in trial.R_thorax_segment.items()}  # type: ignore[attr-defined]
+    a = {k: np.asarray(v)[sl] for k, v in trial.a_thorax_sensor.items()}  # type: ignore[attr-defined]
+    subject = str(trial.name)[:6]  # type: ignore[attr-defined]
+    return simulate_trajectory(
+        traj,
+        calibration=cal,
+        err=err,
+        seed=rng,
+        R_world_segment=R,
+        a_world_sensor=a,
+        subject=subject,
+        trial=str(trial.name),  # type: ignore[attr-defined]
+    )

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from olearm.arm_urdf import OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration import Measurements
 from olearm.errors import OlearmError
-from olearm.estimation.kalman import GatedEKF, constant_acceleration
+from olearm.estimation.kalman import GatedEKF, GateResult, constant_acceleration, gate
 from olearm.estimation.measurement import SensorModel
 from olearm.model import ArmModel
 
@@ -110,6 +110,24 @@ class _Rows:
         self.block_thr = np.array(
             [chi2.ppf(1 - cfg.gate_prob, 1)] * 3 + [chi2.ppf(1 - cfg.gate_prob, 3)] * 3
         )
+
+
+class _Layout:
+    """Row selection for one pattern of available measurements (cached per pattern)."""
+
+    def __init__(self, mask: np.ndarray, nq: int) -> None:
+        avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.ones(nq, bool)])
+        self.idx = np.flatnonzero(avail)
+        self.n_meas = int(np.count_nonzero(avail[:12]))
+        remap = np.full(avail.size, -1)
+        remap[self.idx] = np.arange(self.idx.size)
+        self.scalar_blocks = np.flatnonzero(mask[:3])
+        self.scalar_rows = remap[self.scalar_blocks]
+        self.triple_blocks = 3 + np.flatnonzero(mask[3:])
+        self.triple_rows = np.array(
+            [remap[3 + 3 * (b - 3) + np.arange(3)] for b in self.triple_blocks], dtype=np.int64
+        ).reshape(-1, 3)
+        self.block_ids = np.concatenate([self.scalar_blocks, self.triple_blocks])
 
 
 def _initial_q(sm: SensorModel, rows: _Rows, z_ole: np.ndarray, f: np.ndarray, arm: ArmModel) -> np.ndarray:
@@ -209,6 +227,9 @@ def run_ekf(
     ole_ok_all = np.isfinite(meas.ole_angle) & meas.present
     acc_ok_all = np.all(np.isfinite(meas.f_sensor), axis=2) & meas.present & ~meas.accel_saturated
     sat_skipped[:] = np.sum(meas.present & meas.accel_saturated, axis=0)
+    layouts: dict[bytes, _Layout] = {}
+    ole_z = meas.ole_angle
+    f_z = meas.f_sensor.reshape(n, 9)
 
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
         if i > first:
@@ -218,49 +239,42 @@ def run_ekf(
             Pp[i] = kf.P
         x = kf.x[:, 0]
         q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq :]
-        ole_ok = ole_ok_all[i]
-        acc_ok = acc_ok_all[i]
+        mask = np.concatenate([ole_ok_all[i], acc_ok_all[i]])
+        key = mask.tobytes()
+        lay = layouts.get(key)
+        if lay is None:
+            lay = layouts[key] = _Layout(mask, nq)
         if naive:
             f, Hf = sm.specific_force_jacobian_fd(q, v, a)
         else:
             f, Hf = sm.specific_force_jacobian(q, v, a)
-        z[:3] = meas.ole_angle[i]
-        z[3:12] = meas.f_sensor[i].ravel()
+        z[:3] = ole_z[i]
+        z[3:12] = f_z[i]
         hx[:3] = q[rows.ole_idx]
         hx[3:12] = f
         hx[12:] = q
         H[3:12] = Hf
-        avail = np.concatenate([ole_ok, np.repeat(acc_ok, 3), np.ones(nq, bool)])
-        if not ole_ok.any() and not acc_ok.any():
-            avail[12:] = True
-        idx = np.flatnonzero(avail)
-        remap = np.full(z.size, -1)
-        remap[idx] = np.arange(idx.size)
-        blocks, thr, gate_on, bidx = [], [], [], []
-        for b, rws in enumerate(rows.block_rows):
-            if avail[rws[0]]:
-                blocks.append(remap[rws])
-                thr.append(rows.block_thr[b])
-                gate_on.append(streak[b] < cfg.max_rejects)
-                bidx.append(b)
+        open_gate = streak < cfg.max_rejects
+        s_thr = np.where(open_gate[lay.scalar_blocks], rows.block_thr[lay.scalar_blocks], np.inf)
+        t_thr = np.where(open_gate[lay.triple_blocks], rows.block_thr[lay.triple_blocks], np.inf)
+        idx = lay.idx
         if naive:
-            res = _naive_update(kf, z[idx], idx, rows, sm, blocks, np.array(thr), np.array(gate_on))
+            res = _naive_update(kf, z[idx], idx, rows, sm, lay, s_thr, t_thr)
         else:
             res = kf.update_gated(
-                z[idx], hx[idx], H[idx], rows.R[idx], blocks, np.array(thr), np.array(gate_on, bool)
+                z[idx], hx[idx], H[idx], rows.R[idx], lay.scalar_rows, s_thr, lay.triple_rows, t_thr
             )
-        used_blocks = set(range(len(blocks))) - set(res.rejected_blocks)
-        for j, b in enumerate(bidx):
-            if j in res.rejected_blocks:
-                streak[b] += 1
-                rejected[i, b] = True
-            elif j in used_blocks:
-                streak[b] = 0
-        inn = res.innovation
-        meas_rows = idx < 12
-        innov[i, idx[meas_rows]] = inn[meas_rows]
-        n_meas = int(np.count_nonzero(res.used < np.count_nonzero(meas_rows)))
-        dof[i] = n_meas
+        present_blocks = lay.block_ids
+        rej = np.zeros(6, bool)
+        if res.rejected_blocks:
+            rej[present_blocks[list(res.rejected_blocks)]] = True
+        streak[rej] += 1
+        ok_blocks = np.zeros(6, bool)
+        ok_blocks[present_blocks] = True
+        streak[ok_blocks & ~rej] = 0
+        rejected[i] = rej
+        innov[i, idx[: lay.n_meas]] = res.innovation[: lay.n_meas]
+        dof[i] = int(np.count_nonzero(res.used < lay.n_meas))
         if res.dof:
             nis[i] = res.nis
         xs = kf.x[:, 0]
@@ -272,7 +286,7 @@ def run_ekf(
             vs[lo_hit & (vs < 0)] = 0.0
             vs[hi_hit & (vs > 0)] = 0.0
         X[i] = xs
-        SD[i] = np.sqrt(np.diag(kf.P))
+        SD[i] = np.sqrt(np.diagonal(kf.P))
         if keep_covariances:
             Pu[i] = kf.P
         if on_step is not None:
@@ -290,13 +304,11 @@ def _naive_update(
     idx: np.ndarray,
     rows: _Rows,
     sm: SensorModel,
-    blocks: list[np.ndarray],
-    thr: np.ndarray,
-    gate_on: np.ndarray,
-):  # type: ignore[no-untyped-def]
+    lay: _Layout,
+    s_thr: np.ndarray,
+    t_thr: np.ndarray,
+) -> GateResult:
     """Reference update: FD Jacobian, h(x) evaluated again, filterpy's stock update."""
-    from olearm.estimation.kalman import GateResult
-
     nq = rows.nq
 
     def h_full(xc: np.ndarray) -> np.ndarray:
@@ -315,13 +327,9 @@ def _naive_update(
     y = z - h_full(kf.x)
     R = np.diag(rows.R[idx])
     S = H @ kf.P @ H.T + R
-    keep = np.ones(z.size, bool)
-    rejected = []
-    for b, (rws, th, g) in enumerate(zip(blocks, thr, gate_on, strict=True)):
-        if g and float(y[rws] @ np.linalg.solve(S[np.ix_(rws, rws)], y[rws])) > th:
-            keep[rws] = False
-            rejected.append(b)
+    keep, rejected = gate(y, S, lay.scalar_rows, s_thr, lay.triple_rows, t_thr)
     used = np.flatnonzero(keep)
+    nis = 0.0
     if used.size:
         kf.update(
             z[used][:, None],
@@ -331,6 +339,4 @@ def _naive_update(
         )
         yu = y[used]
         nis = float(yu @ np.linalg.solve(S[np.ix_(used, used)], yu))
-    else:
-        nis = 0.0
     return GateResult(used, tuple(rejected), nis, int(used.size), y)

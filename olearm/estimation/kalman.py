@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-__all__ = ["GateResult", "GatedEKF", "constant_acceleration"]
+__all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate"]
 
 
 def constant_acceleration(n: int, dt: float, jerk_psd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -40,6 +40,46 @@ def constant_acceleration(n: int, dt: float, jerk_psd: np.ndarray) -> tuple[np.n
     F = np.kron(phi, np.eye(n))
     Q = np.kron(qb, np.diag(np.asarray(jerk_psd, float)))
     return F, Q
+
+
+def gate(
+    y: np.ndarray,
+    S: np.ndarray,
+    scalar_rows: np.ndarray,
+    scalar_thr: np.ndarray,
+    triple_rows: np.ndarray,
+    triple_thr: np.ndarray,
+) -> tuple[np.ndarray, list[int]]:
+    """Mahalanobis gate of single-row and three-row blocks of an innovation.
+
+    Args:
+        y: innovation (m,).
+        S: innovation covariance (m, m).
+        scalar_rows: rows of single-row blocks (k1,).
+        scalar_thr: their chi-square thresholds (k1,).
+        triple_rows: rows of three-row blocks (k3, 3).
+        triple_thr: their thresholds (k3,).
+
+    Returns:
+        Mask of rows kept (m,) and the rejected block numbers (scalar blocks first).
+    """
+    keep = np.ones(y.size, bool)
+    rejected: list[int] = []
+    if scalar_rows.size:
+        d2 = y[scalar_rows] ** 2 / S[scalar_rows, scalar_rows]
+        bad = d2 > scalar_thr
+        if bad.any():
+            keep[scalar_rows[bad]] = False
+            rejected.extend(np.flatnonzero(bad).tolist())
+    if triple_rows.size:
+        Sb = S[triple_rows[:, :, None], triple_rows[:, None, :]]
+        yb = y[triple_rows]
+        d2 = np.einsum("ki,ki->k", yb, np.linalg.solve(Sb, yb[:, :, None])[:, :, 0])
+        bad = d2 > triple_thr
+        if bad.any():
+            keep[triple_rows[bad].ravel()] = False
+            rejected.extend((scalar_rows.size + np.flatnonzero(bad)).tolist())
+    return keep, rejected
 
 
 @dataclass(frozen=True)
@@ -70,21 +110,27 @@ class GatedEKF(ExtendedKalmanFilter):
         hx: np.ndarray,
         H: np.ndarray,
         R_diag: np.ndarray,
-        blocks: list[np.ndarray],
-        thresholds: np.ndarray,
-        gated: np.ndarray,
+        scalar_rows: np.ndarray,
+        scalar_thr: np.ndarray,
+        triple_rows: np.ndarray,
+        triple_thr: np.ndarray,
     ) -> GateResult:
         """Update with the rows of z whose block passes its Mahalanobis gate.
+
+        Gateable blocks are single rows (``scalar_rows``) or triples of rows
+        (``triple_rows``, shape (k, 3)); rows in no block (e.g. priors) are never gated.
+        A block is tested against its chi-square threshold (``inf`` turns its gate off).
+        Blocks are numbered scalar blocks first, then triples.
 
         Args:
             z: measurement (m,).
             hx: predicted measurement h(x) at the current state (m,).
             H: measurement Jacobian at the current state (m, dim_x).
             R_diag: measurement noise variances (m,) (R is diagonal).
-            blocks: row-index arrays, one per gateable block (rows in no block are
-                never gated).
-            thresholds: chi-square threshold per block.
-            gated: whether each block is subject to the gate at this step.
+            scalar_rows: rows of single-row blocks (k1,).
+            scalar_thr: their thresholds (k1,).
+            triple_rows: rows of three-row blocks (k3, 3).
+            triple_thr: their thresholds (k3,).
 
         Returns:
             What was used and rejected, and the NIS.
@@ -94,30 +140,20 @@ class GatedEKF(ExtendedKalmanFilter):
         S = H @ PHT
         S[np.diag_indices_from(S)] += R_diag
         y = z - hx
-        keep = np.ones(z.size, bool)
-        rejected = []
-        for b, (rows, thr, g) in enumerate(zip(blocks, thresholds, gated, strict=True)):
-            if not g:
-                continue
-            Sb = S[np.ix_(rows, rows)]
-            yb = y[rows]
-            d2 = float(yb @ np.linalg.solve(Sb, yb))
-            if d2 > thr:
-                keep[rows] = False
-                rejected.append(b)
-        used = np.flatnonzero(keep)
-        if used.size == 0:
-            self.y = np.zeros((0, 1))
-            return GateResult(used, tuple(rejected), 0.0, 0, y)
-        if used.size < z.size:
+        keep, rejected = gate(y, S, scalar_rows, scalar_thr, triple_rows, triple_thr)
+        if rejected:
+            used = np.flatnonzero(keep)
+            if used.size == 0:
+                self.y = np.zeros((0, 1))
+                return GateResult(used, tuple(rejected), 0.0, 0, y)
             S = S[np.ix_(used, used)]
             PHT = PHT[:, used]
             H = H[used]
             yu = y[used]
             Ru = R_diag[used]
         else:
-            yu = y
-            Ru = R_diag
+            used = np.arange(z.size)
+            yu, Ru = y, R_diag
         sol = np.linalg.solve(S, np.column_stack([PHT.T, yu]))
         K = sol[:, :-1].T
         nis = float(yu @ sol[:, -1])
@@ -125,6 +161,6 @@ class GatedEKF(ExtendedKalmanFilter):
         I_KH = self._I - K @ H
         self.P = I_KH @ P @ I_KH.T + (K * Ru) @ K.T
         self.S, self.K, self.y = S, K, yu[:, None]
-        self.x_post = self.x.copy()
-        self.P_post = self.P.copy()
+        self.x_post = self.x
+        self.P_post = self.P
         return GateResult(used, tuple(rejected), nis, int(used.size), y)

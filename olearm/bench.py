@@ -1,0 +1,138 @@
+"""``olearm bench``: accuracy and speed of every method on simulated and real motion.
+
+Datasets:
+
+* ``paper_protocol``: the paper's §V study simulated, 5 subjects x 10 trials of the
+  reaching task (:func:`olearm.simulate.simulate_protocol`).
+* ``ue_adl``: the real Vicon clips of the UE_ADL database shipped in ``olearm/data``
+  (drinking, combing, reaching forward and across): their measured segment orientations
+  and sensor-point accelerations drive the sensor synthesis; the truth is the model's
+  joint angles fitted to the markers.
+
+Errors are against ground truth, pooled over all samples of a dataset. "Dynamic" samples
+are those where the wrist centre moves faster than :data:`DYNAMIC_SPEED_M_S`. Speed is
+filter steps (polling cycles) per second of wall time for the tracking call alone.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from olearm.estimation.ekf import EkfConfig
+from olearm.estimation.track import track_measurements
+from olearm.model import ArmModel
+from olearm.simulate import Simulation, simulate_protocol
+
+__all__ = ["BENCH_METHODS", "DYNAMIC_SPEED_M_S", "run_bench", "score", "ue_adl_simulations"]
+
+DYNAMIC_SPEED_M_S = 0.2
+"""Wrist-centre speed above which a sample counts as dynamic [m/s]."""
+
+BENCH_METHODS = ("ekf", "smoother", "paper", "ekf_naive")
+
+
+def ue_adl_simulations(
+    seed: int = 2021, names: Sequence[str] | None = None, max_samples: int | None = None
+) -> list[Simulation]:
+    """Simulated recordings driven by the shipped real motion clips."""
+    from olearm.simulate import simulate_mocap
+    from olearm.ue_adl import available_trials, load_trial
+
+    out = []
+    for k, name in enumerate(names or available_trials()):
+        trial = load_trial(name)
+        out.append(simulate_mocap(trial, seed=[seed, k], max_samples=max_samples))
+    return out
+
+
+def score(
+    sims: Sequence[Simulation],
+    method: str,
+    config: EkfConfig | None = None,
+    progress: bool = False,
+) -> dict[str, object]:
+    """Track each simulation with a method and pool its errors against truth."""
+    sq: list[np.ndarray] = []
+    dyn: list[np.ndarray] = []
+    steps, elapsed = 0, 0.0
+    joint_names: tuple[str, ...] = ()
+    arms: dict[tuple[float, ...], ArmModel] = {}
+    for sim in tqdm(sims, disable=not progress, desc=method, unit="trial", leave=False):
+        cal = sim.truth.calibration
+        key = tuple(cal.lengths.as_dict().values())
+        arm = arms.get(key) or arms.setdefault(key, ArmModel.default(cal.side, lengths=cal.lengths))
+        meas = cal.apply(sim.recording)
+        t0 = time.perf_counter()
+        est = track_measurements(meas, arm, method, config)
+        elapsed += time.perf_counter() - t0
+        steps += est.t.size
+        joint_names = est.joint_names
+        n = min(est.t.size, sim.truth.traj.t.size)
+        err = np.rad2deg(est.q[:n] - sim.truth.traj.q[:n])
+        sq.append(err**2)
+        dyn.append(err[sim.truth.hand_speed[:n] > DYNAMIC_SPEED_M_S] ** 2)
+    all_sq = np.concatenate(sq)
+    dyn_sq = np.concatenate(dyn)
+    rmse = np.sqrt(all_sq.mean(axis=0))
+    rmse_dyn = np.sqrt(dyn_sq.mean(axis=0)) if dyn_sq.size else np.full(rmse.shape, np.nan)
+    return {
+        "rmse_deg": {j: float(v) for j, v in zip(joint_names, rmse, strict=True)},
+        "rmse_deg_mean": float(rmse.mean()),
+        "rmse_deg_dynamic": {j: float(v) for j, v in zip(joint_names, rmse_dyn, strict=True)},
+        "rmse_deg_dynamic_mean": float(np.mean(rmse_dyn)),
+        "steps_per_s": float(steps / elapsed) if elapsed > 0 else float("nan"),
+        "steps": int(steps),
+        "dynamic_fraction": float(dyn_sq.shape[0] / max(all_sq.shape[0], 1)),
+    }
+
+
+def run_bench(
+    *,
+    quick: bool = False,
+    methods: Sequence[str] = BENCH_METHODS,
+    config: EkfConfig | None = None,
+    progress: bool = False,
+    extra: dict[str, Callable[[], list[Simulation]]] | None = None,
+) -> dict[str, object]:
+    """Run the benchmark.
+
+    Args:
+        quick: one protocol trial and two short real clips (for smoke tests).
+        methods: methods to score.
+        config: EKF tuning.
+        progress: progress bars.
+        extra: additional named datasets.
+
+    Returns:
+        ``{"datasets": {name: {"methods": {method: {...}}}}, ...}``.
+    """
+    if quick:
+        datasets: dict[str, Callable[[], list[Simulation]]] = {
+            "paper_protocol": lambda: simulate_protocol(1, 1)[0],
+            "ue_adl": lambda: ue_adl_simulations(names=None, max_samples=300)[:2],
+        }
+    else:
+        datasets = {
+            "paper_protocol": lambda: [s for row in simulate_protocol(5, 10) for s in row],
+            "ue_adl": lambda: ue_adl_simulations(),
+        }
+    datasets.update(extra or {})
+    out: dict[str, object] = {}
+    t_start = time.perf_counter()
+    for name, make in datasets.items():
+        sims = make()
+        res = {m: score(sims, m, config, progress) for m in methods}
+        if "ekf" in res and "ekf_naive" in res:
+            res["ekf"]["speedup_vs_naive"] = res["ekf"]["steps_per_s"] / res["ekf_naive"]["steps_per_s"]
+        out[name] = {"methods": res, "trials": len(sims)}
+    return {
+        "datasets": out,
+        "dynamic_threshold_m_s": DYNAMIC_SPEED_M_S,
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "wall_time_s": time.perf_counter() - t_start,
+    }

@@ -1,0 +1,181 @@
+"""The ``olearm`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from olearm.errors import OlearmError
+
+__all__ = ["main"]
+
+
+def _table(results: dict[str, dict[str, dict[str, object]]], joint_names: Sequence[str]) -> str:
+    head = f"{'dataset':<16}{'method':<10}" + "".join(f"{j[:10]:>11}" for j in joint_names)
+    head += f"{'mean':>8}{'dyn.mean':>10}{'steps/s':>10}"
+    lines = [head, "-" * len(head)]
+    for ds, methods in results.items():
+        for m, r in methods.items():
+            rm = r["rmse_deg"]
+            assert isinstance(rm, dict)
+            cells = "".join(f"{rm[j]:>11.2f}" for j in joint_names)
+            lines.append(
+                f"{ds:<16}{m:<10}{cells}{r['rmse_deg_mean']:>8.2f}"
+                f"{r['rmse_deg_dynamic_mean']:>10.2f}{r['steps_per_s']:>10.0f}"
+            )
+    return "\n".join(lines)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from olearm.arm_urdf import JOINT_NAMES
+    from olearm.bench import score, ue_adl_simulations
+    from olearm.simulate import simulate_protocol
+
+    print("olearm demo: simulate the paper's reaching task and a real drinking clip,")
+    print("track each with every method, and compare with ground truth (RMSE, degrees).\n")
+    sims = {
+        "paper_protocol": simulate_protocol(1, 1, seed=args.seed)[0],
+        "ue_adl": ue_adl_simulations(names=["ADL001DR1"]),
+    }
+    for name, s in sims.items():
+        rec = s[0].recording
+        print(
+            f"{name}: {s[0].truth.trial or s[0].truth.subject}, {rec.duration_s:.1f} s, "
+            f"{len(rec)} replies from 3 nodes at {rec.meta.rate_hz:g} Hz"
+        )
+    results = {
+        name: {m: score(s, m) for m in ("ekf", "smoother", "paper")} for name, s in sims.items()
+    }
+    print()
+    print(_table(results, JOINT_NAMES))
+    print("\n'paper' is the paper's eq. 4 + eqs. 6-11 method; 'dyn.mean' is the RMSE while the")
+    print("hand moves faster than 0.2 m/s. Data: UE_ADLdatabase by Mia Huang (MIT licence).")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from olearm.recording import atomic_write_text, write_recording
+    from olearm.simulate import simulate_protocol
+
+    if args.source == "protocol":
+        sims = simulate_protocol(args.subject, args.trial, seed=args.seed)
+        sim = sims[args.subject - 1][args.trial - 1]
+    else:
+        from olearm.bench import ue_adl_simulations
+
+        sim = ue_adl_simulations(seed=args.seed, names=[args.clip])[0]
+    out = Path(args.output)
+    write_recording(sim.recording, out)
+    tr = sim.truth.traj
+    header = "t," + ",".join(f"{j}_deg" for j in tr.joint_names)
+    rows = np.column_stack([tr.t, np.rad2deg(tr.q)])
+    lines = [header] + [",".join(f"{v:.6f}" for v in r) for r in rows]
+    truth_path = out.with_name(out.stem + ".truth.csv")
+    atomic_write_text(truth_path, "\n".join(lines) + "\n")
+    print(f"wrote {out} ({len(sim.recording)} replies), {out.with_suffix('.json')}, {truth_path}")
+    return 0
+
+
+def _cmd_track(args: argparse.Namespace) -> int:
+    from olearm.estimation.track import track
+    from olearm.recording import read_recording
+
+    rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
+    cal = None
+    steps = rec.aligned().t.size
+    est = track(rec, calibration=cal, method=args.method, progress=steps > 2000 and not args.quiet)
+    out = Path(args.output)
+    est.to_csv(out)
+    msg = f"wrote {out}: {est.t.size} steps, method {args.method}"
+    if args.mot:
+        est.to_mot(args.mot)
+        msg += f", and {args.mot}"
+    gated = {k: v for k, v in est.counts.items() if k.startswith(("gated", "saturated")) and v}
+    if gated:
+        msg += f"; {gated}"
+    print(msg)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from olearm.arm_urdf import JOINT_NAMES
+    from olearm.bench import run_bench
+
+    res = run_bench(quick=args.quick, progress=not args.json)
+    text = json.dumps(res, indent=2)
+    if args.output:
+        from olearm.recording import atomic_write_text
+
+        atomic_write_text(args.output, text + "\n")
+    if args.json:
+        print(text)
+    else:
+        ds = res["datasets"]
+        assert isinstance(ds, dict)
+        print(_table({k: v["methods"] for k, v in ds.items()}, JOINT_NAMES))
+    return 0
+
+
+def _cmd_stats(argv: list[str]) -> int:
+    from olearm.study import main as stats_main
+
+    return stats_main(argv)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="olearm", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="simulate, track with every method, print the accuracy table")
+    d.add_argument("--seed", type=int, default=2009)
+    d.set_defaults(func=_cmd_demo)
+    s = sub.add_parser("simulate", help="write a simulated recording (and its truth)")
+    s.add_argument("source", choices=["protocol", "ue_adl"])
+    s.add_argument("-o", "--output", required=True, help="recording CSV to write")
+    s.add_argument("--subject", type=int, default=1, help="protocol subject (1-based)")
+    s.add_argument("--trial", type=int, default=1, help="protocol trial (1-based)")
+    s.add_argument("--clip", default="ADL001DR1", help="ue_adl clip name")
+    s.add_argument("--seed", type=int, default=2009)
+    s.set_defaults(func=_cmd_simulate)
+    t = sub.add_parser("track", help="recording CSV -> joint angles CSV")
+    t.add_argument("recording")
+    t.add_argument("-o", "--output", required=True, help="angles CSV to write")
+    t.add_argument("--method", default="ekf", choices=["ekf", "smoother", "paper", "ekf_naive"])
+    t.add_argument("--mot", help="also write an OpenSim .mot file")
+    t.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_track)
+    b = sub.add_parser("bench", help="accuracy and speed benchmark")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--quick", action="store_true", help="tiny datasets (smoke test)")
+    b.add_argument("-o", "--output", help="also write the JSON here")
+    b.set_defaults(func=_cmd_bench)
+    sub.add_parser("stats", help="the paper's statistics on a study folder", add_help=False)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``olearm`` command."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if args_list and args_list[0] == "bench":
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+    try:
+        if args_list and args_list[0] == "stats":
+            return _cmd_stats(args_list[1:])
+        args = _parser().parse_args(args_list)
+        return int(args.func(args))
+    except OlearmError as exc:
+        print(f"olearm: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
