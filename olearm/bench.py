@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from olearm.estimation.ekf import EkfConfig
+from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.track import track_measurements
 from olearm.model import ArmModel
 from olearm.simulate import Simulation, simulate_protocol
@@ -128,7 +128,9 @@ def run_bench(
         sims = make()
         res = {m: score(sims, m, config, progress) for m in methods}
         if "ekf" in res and "ekf_naive" in res:
-            res["ekf"]["speedup_vs_naive"] = res["ekf"]["steps_per_s"] / res["ekf_naive"]["steps_per_s"]
+            res["ekf"]["speedup_vs_naive"] = (
+                res["ekf"]["steps_per_s"] / res["ekf_naive"]["steps_per_s"]
+            )
         out[name] = {"methods": res, "trials": len(sims)}
     return {
         "datasets": out,

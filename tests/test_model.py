@@ -36,7 +36,9 @@ def test_urdf_and_pinocchio_agree(side: str) -> None:
     """yourdfpy's own forward kinematics of the URDF equals Pinocchio's."""
     lengths = SegmentLengths.from_height(1.62)
     arm = ArmModel.default(side, lengths=lengths)
-    urdf = yourdfpy.URDF.load(io.BytesIO(arm_urdf_string(lengths, side).encode()), load_meshes=False)
+    urdf = yourdfpy.URDF.load(
+        io.BytesIO(arm_urdf_string(lengths, side).encode()), load_meshes=False
+    )
     rng = np.random.default_rng(3)
     for _ in range(10):
         q = _random_q(arm, rng)
@@ -141,7 +143,9 @@ def test_specific_force_of_a_spinning_elbow(arm: ArmModel) -> None:
     r_vec = kin.p_world_sensor - elbow
     r_perp = r_vec - axis * (axis @ r_vec)
     expected_world = -(w**2) * r_perp - GRAVITY_WORLD
-    np.testing.assert_allclose(kin.specific_force_sensor, kin.R_world_sensor.T @ expected_world, atol=1e-9)
+    np.testing.assert_allclose(
+        kin.specific_force_sensor, kin.R_world_sensor.T @ expected_world, atol=1e-9
+    )
 
 
 def _static_measurement_jacobian(arm: ArmModel, q: np.ndarray) -> np.ndarray:
@@ -168,9 +172,16 @@ def test_hanging_arm_blind_to_rotation_and_pronation(arm: ArmModel) -> None:
     assert np.linalg.matrix_rank(H, tol=1e-9) == 5
     null = np.linalg.svd(H)[2][5:]
     # the null space lies in shoulder_rotation / forearm_pronation / shoulder_plane
-    blind = [arm.joint_index(j) for j in ("shoulder_plane", "shoulder_rotation", "forearm_pronation")]
+    blind = [
+        arm.joint_index(j) for j in ("shoulder_plane", "shoulder_rotation", "forearm_pronation")
+    ]
     assert np.abs(np.delete(null, blind, axis=1)).max() < 1e-9
-    assert np.abs(null[:, [arm.joint_index("shoulder_rotation"), arm.joint_index("forearm_pronation")]]).max() > 0.5
+    assert (
+        np.abs(
+            null[:, [arm.joint_index("shoulder_rotation"), arm.joint_index("forearm_pronation")]]
+        ).max()
+        > 0.5
+    )
 
 
 def test_bad_input(arm: ArmModel) -> None:

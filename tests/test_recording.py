@@ -28,7 +28,9 @@ def _random_recording(rng: np.random.Generator, m: int = 50) -> Recording:
     enc = rng.integers(-5000, 5000, (m, 3))
     acc = rng.integers(-2048, 2048, (m, 3, 3))
     present = rng.random((m, 3)) > 0.1
-    return Recording.from_arrays(t[:, None] + [0, 0.001, 0.002], enc, acc, present, RecordingMeta(subject="S1"))
+    return Recording.from_arrays(
+        t[:, None] + [0, 0.001, 0.002], enc, acc, present, RecordingMeta(subject="S1")
+    )
 
 
 def test_round_trip(tmp_path: Path) -> None:
@@ -70,7 +72,9 @@ def test_aligned_dropouts_are_explicit() -> None:
         ("0.0,D,shoulder,1,1,1,1", 2, None),
     ],
 )
-def test_bad_rows_name_line_and_field(tmp_path: Path, row: str, line: int, field: str | None) -> None:
+def test_bad_rows_name_line_and_field(
+    tmp_path: Path, row: str, line: int, field: str | None
+) -> None:
     p = tmp_path / "bad.csv"
     p.write_text(",".join(HEADER) + "\n" + row + "\n")
     with pytest.raises(FormatError) as exc:
@@ -134,7 +138,9 @@ def test_sidecar(tmp_path: Path) -> None:
 _cell = st.text(alphabet=st.sampled_from(list("0123456789.-eDQ,shoulderlbwrit ")), max_size=12)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(st.lists(_cell, min_size=1, max_size=10))
 def test_fuzzed_rows_never_crash_and_never_pass_silently(tmp_path: Path, cells: list[str]) -> None:
     line = ",".join(cells)

@@ -92,7 +92,11 @@ def test_accel_counts_and_saturation() -> None:
 
 def test_accel_errors_round_trip() -> None:
     rng = np.random.default_rng(1)
-    e = AccelErrors(rng.normal(0, 0.02, 3), 1 + rng.normal(0, 0.02, 3), np.eye(3) + 0.01 * rng.normal(size=(3, 3)))
+    e = AccelErrors(
+        rng.normal(0, 0.02, 3),
+        1 + rng.normal(0, 0.02, 3),
+        np.eye(3) + 0.01 * rng.normal(size=(3, 3)),
+    )
     f = rng.normal(0, 1, (50, 3))
     np.testing.assert_allclose(e.correct(e.apply(f)), f, atol=1e-12)
     with pytest.raises(ShapeError, match="bias_g"):

@@ -55,7 +55,9 @@ class Estimate:
             raise UnknownNameError("joint", name, list(self.joint_names))
         return self.q[:, self.joint_names.index(name)]
 
-    def segment_orientations(self, arm: object, frames: tuple[str, ...] = ("upper_arm", "forearm", "hand")) -> dict[str, np.ndarray]:
+    def segment_orientations(
+        self, arm: object, frames: tuple[str, ...] = ("upper_arm", "forearm", "hand")
+    ) -> dict[str, np.ndarray]:
         """R_world_segment over time for each named frame, (n, 3, 3) each."""
         from olearm.model import ArmModel
 
@@ -97,10 +99,18 @@ class Estimate:
             raise OlearmError(f"cannot read estimate {p}: {exc}") from exc
         if not header or header[0] != "t":
             raise OlearmError(f"{p}: first column must be 't'")
-        joints = tuple(h[: -len("_deg")] for h in header[1:] if h.endswith("_deg") and not h.endswith("_sd_deg"))
+        joints = tuple(
+            h[: -len("_deg")]
+            for h in header[1:]
+            if h.endswith("_deg") and not h.endswith("_sd_deg")
+        )
         nj = len(joints)
         if data.shape[1] not in (1 + nj, 1 + 2 * nj):
             raise OlearmError(f"{p}: expected {1 + 2 * nj} columns, got {data.shape[1]}")
-        sd = np.deg2rad(data[:, 1 + nj : 1 + 2 * nj]) if data.shape[1] == 1 + 2 * nj else np.full((data.shape[0], nj), np.nan)
+        sd = (
+            np.deg2rad(data[:, 1 + nj : 1 + 2 * nj])
+            if data.shape[1] == 1 + 2 * nj
+            else np.full((data.shape[0], nj), np.nan)
+        )
         q = np.deg2rad(data[:, 1 : 1 + nj])
         return cls(data[:, 0], q, sd, np.full_like(q, np.nan), joints, "file")

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from scipy.linalg import expm
 
-__all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate"]
+__all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate", "singer"]
 
 
 def constant_acceleration(n: int, dt: float, jerk_psd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +83,38 @@ def gate(
     return keep, rejected
 
 
+def singer(n: int, dt: float, tau_s: float, accel_sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """F and Q of n independent Singer models (acceleration a first-order Gauss-Markov).
+
+    Per joint: q' = v, v' = a, a' = -a/τ + w, with w white of PSD 2σ²/τ so that the
+    acceleration's stationary SD is σ. Discretised exactly (Van Loan's method).
+
+    Args:
+        n: number of joints.
+        dt: time step [s].
+        tau_s: correlation time of the acceleration τ [s].
+        accel_sd: stationary SD of the acceleration per joint σ [rad/s²], shape (n,).
+
+    Returns:
+        F (3n, 3n) and Q (3n, 3n), state order [q (n), v (n), a (n)].
+    """
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau_s]])
+    G = np.zeros((3, 3))
+    G[2, 2] = 1.0
+    M = np.zeros((6, 6))
+    M[:3, :3] = -A
+    M[:3, 3:] = G
+    M[3:, 3:] = A.T
+    E = expm(M * dt)
+    phi = E[3:, 3:].T
+    qb = phi @ E[:3, 3:]
+    qb = (qb + qb.T) / 2
+    sd = np.asarray(accel_sd, float)
+    F = np.kron(phi, np.eye(n))
+    Q = np.kron(qb, np.diag(2 * sd**2 / tau_s))
+    return F, Q
+
+
 @dataclass(frozen=True)
 class GateResult:
     """Outcome of one gated update.
@@ -89,8 +122,8 @@ class GateResult:
     Attributes:
         used: row indices of z that were used.
         rejected_blocks: indices of the blocks rejected by the gate.
-        nis: normalised innovation squared over the used rows.
-        dof: number of used rows.
+        nis: normalised innovation squared over the used rows (of the first nis_rows).
+        dof: number of used rows that the NIS covers.
         innovation: innovation of every row of z (NaN for none), before rejection.
     """
 
@@ -114,6 +147,7 @@ class GatedEKF(ExtendedKalmanFilter):
         scalar_thr: np.ndarray,
         triple_rows: np.ndarray,
         triple_thr: np.ndarray,
+        nis_rows: int | None = None,
     ) -> GateResult:
         """Update with the rows of z whose block passes its Mahalanobis gate.
 
@@ -131,6 +165,8 @@ class GatedEKF(ExtendedKalmanFilter):
             scalar_thr: their thresholds (k1,).
             triple_rows: rows of three-row blocks (k3, 3).
             triple_thr: their thresholds (k3,).
+            nis_rows: the NIS is computed over the used rows among the first
+                ``nis_rows`` rows of z (all rows if None), e.g. to leave out priors.
 
         Returns:
             What was used and rejected, and the NIS.
@@ -156,11 +192,17 @@ class GatedEKF(ExtendedKalmanFilter):
             yu, Ru = y, R_diag
         sol = np.linalg.solve(S, np.column_stack([PHT.T, yu]))
         K = sol[:, :-1].T
-        nis = float(yu @ sol[:, -1])
+        m = used.size if nis_rows is None else int(np.count_nonzero(used < nis_rows))
+        if m == used.size:
+            nis = float(yu @ sol[:, -1])
+        elif m == 0:
+            nis = 0.0
+        else:
+            nis = float(yu[:m] @ np.linalg.solve(S[:m, :m], yu[:m]))
         self.x = self.x + (K @ yu)[:, None]
         I_KH = self._I - K @ H
         self.P = I_KH @ P @ I_KH.T + (K * Ru) @ K.T
         self.S, self.K, self.y = S, K, yu[:, None]
         self.x_post = self.x
         self.P_post = self.P
-        return GateResult(used, tuple(rejected), nis, int(used.size), y)
+        return GateResult(used, tuple(rejected), nis, m, y)

@@ -113,4 +113,6 @@ def paper_method(meas: Measurements, arm: ArmModel, *, progress: bool = False) -
             q = _solve2(tilt_hand, q, hand_pair, target, arm.lower, arm.upper)
         Q[i] = q
     nan = np.full((n, nq), np.nan)
-    return Estimate(meas.t.copy(), Q, nan, nan.copy(), arm.joint_names, "paper", counts={"steps": n})
+    return Estimate(
+        meas.t.copy(), Q, nan, nan.copy(), arm.joint_names, "paper", counts={"steps": n}
+    )

@@ -10,7 +10,9 @@ from olearm.estimation.ekf import FilterRun
 __all__ = ["rts_smooth"]
 
 
-def rts_smooth(run: FilterRun, lower: np.ndarray | None = None, upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def rts_smooth(
+    run: FilterRun, lower: np.ndarray | None = None, upper: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Smoothed states and SDs from a forward pass run with ``keep_covariances=True``.
 
     Uses the EKF's linearisation (its priors, posteriors and F) backwards in time:

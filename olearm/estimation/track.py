@@ -8,7 +8,8 @@ import numpy as np
 
 from olearm.calibration import Measurements, SubjectCalibration
 from olearm.errors import OlearmError, UnknownNameError
-from olearm.estimation.ekf import EkfConfig, FilterRun, run_ekf
+from olearm.estimation.ekf import FilterRun, run_ekf
+from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.estimate import Estimate
 from olearm.estimation.smoother import rts_smooth
 from olearm.model import ArmModel
@@ -20,7 +21,14 @@ METHODS = ("ekf", "smoother", "paper", "ekf_naive")
 
 
 def _counts(run: FilterRun) -> dict[str, int]:
-    names = ["ole_shoulder", "ole_elbow", "ole_wrist", "accel_upper_arm", "accel_forearm", "accel_hand"]
+    names = [
+        "ole_shoulder",
+        "ole_elbow",
+        "ole_wrist",
+        "accel_upper_arm",
+        "accel_forearm",
+        "accel_hand",
+    ]
     c = {f"gated_{n}": int(v) for n, v in zip(names, run.rejected.sum(axis=0), strict=True)}
     for n, v in zip(("upper_arm", "forearm", "hand"), run.saturated_skipped, strict=True):
         c[f"saturated_{n}"] = int(v)
@@ -101,7 +109,9 @@ def track(
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
     if calibration is None:
-        calibration = SubjectCalibration.nominal(side=recording.meta.side, device=recording.meta.device)
+        calibration = SubjectCalibration.nominal(
+            side=recording.meta.side, device=recording.meta.device
+        )
     if arm is None:
         arm = ArmModel.default(calibration.side, lengths=calibration.lengths)
     if arm.side and arm.side != recording.meta.side:

@@ -1,0 +1,188 @@
+"""The EKF's state-space model: process, stacked measurement, row layouts.
+
+State (dim 3 nq + 9): ``[q, v, a, δ_upper_arm, δ_forearm, δ_hand]``. Joint angles, rates
+and accelerations follow a Singer model by default: the joint acceleration is a
+first-order Gauss-Markov process, so it cannot stay large for long, as in human movement.
+That matters: an accelerometer alone cannot tell tilt from acceleration, and a model that
+lets acceleration wander (white jerk, also available) lets the filter explain a tilt
+error by a sustained acceleration at poses where gravity says little. ``δ_k`` is the small
+rotation [rad] of module k on the skin relative to its segment (soft-tissue artefact),
+a first-order Gauss-Markov process with SD ``sta_sd`` and time constant ``sta_tau_s``:
+modelling it, rather than inflating the accelerometer noise, keeps the filter both
+consistent and quick when the skin wobbles.
+
+Stacked measurement z = [OLE (3) | specific force (9) | neutral-pose prior (nq)]. The
+module reads ``h_k = exp(-[δ_k]) f_k ≈ f_k - δ_k × f_k`` with ``f_k`` from
+:class:`~olearm.estimation.measurement.SensorModel`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from olearm.arm_urdf import OLE_JOINTS
+from olearm.errors import UnknownNameError
+from olearm.estimation.kalman import constant_acceleration, singer
+from olearm.estimation.measurement import SensorModel
+from olearm.model import ArmModel
+
+__all__ = ["EkfConfig", "FilterModel", "Layout"]
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Tuning of the EKF (SI units).
+
+    Attributes:
+        process: "singer" (joint acceleration a Gauss-Markov process: bounded, as in
+            human movement) or "white_jerk" (triple integrator driven by white jerk).
+        accel_sd_joint: Singer model: stationary SD of joint acceleration [rad/s²].
+        accel_tau_s: Singer model: correlation time of joint acceleration [s].
+        jerk_psd: white-jerk model: PSD per joint [rad²/s⁵] (scalar or (nq,)).
+        ole_sd_rad: OLE angle noise SD [rad] (scalar or one per OLE joint).
+        accel_sd: specific-force white-noise SD per axis [m/s²].
+        sta_sd_deg: SD of the modules' soft-tissue rotation per axis [deg] (0: not
+            modelled).
+        sta_tau_s: its correlation time [s].
+        prior_sd_frac: neutral-pose prior SD as a fraction of each joint's half range.
+        prior_window_s: the prior's information is spread over this time [s].
+        gate_prob: false-alarm probability of the innovation gate per block.
+        max_rejects: after this many consecutive rejections a block is let through.
+        init_sd_q: initial angle SD [rad] (after the static initial fit).
+        init_sd_v: initial rate SD [rad/s].
+        init_sd_a: initial acceleration SD [rad/s²].
+    """
+
+    process: str = "singer"
+    accel_sd_joint: float | tuple[float, ...] = 5.0
+    accel_tau_s: float = 0.1
+    jerk_psd: float | tuple[float, ...] = 100.0
+    ole_sd_rad: float | tuple[float, float, float] = float(np.deg2rad(0.8))
+    accel_sd: float = 0.3
+    sta_sd_deg: float = 2.0
+    sta_tau_s: float = 0.1
+    prior_sd_frac: float = 1.0
+    prior_window_s: float = 1.0
+    gate_prob: float = 1e-4
+    max_rejects: int = 10
+    init_sd_q: float = float(np.deg2rad(10.0))
+    init_sd_v: float = 0.5
+    init_sd_a: float = 5.0
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+class FilterModel:
+    """Process and measurement model of the arm EKF at a fixed time step."""
+
+    def __init__(self, arm: ArmModel, cfg: EkfConfig, dt: float) -> None:
+        nq = arm.nq
+        self.nq = nq
+        self.nx = 3 * nq + 9
+        self.sm = SensorModel(arm)
+        self.ole_idx = np.array([arm.joint_index(j) for j in OLE_JOINTS])
+        if cfg.process == "singer":
+            sd = np.broadcast_to(np.asarray(cfg.accel_sd_joint, float), (nq,))
+            F_ca, Q_ca = singer(nq, dt, cfg.accel_tau_s, sd)
+        elif cfg.process == "white_jerk":
+            jerk = np.broadcast_to(np.asarray(cfg.jerk_psd, float), (nq,))
+            F_ca, Q_ca = constant_acceleration(nq, dt, jerk)
+        else:
+            raise UnknownNameError("process model", cfg.process, ["singer", "white_jerk"])
+        sta_var = np.deg2rad(cfg.sta_sd_deg) ** 2
+        phi = np.exp(-dt / cfg.sta_tau_s) if cfg.sta_sd_deg > 0 else 0.0
+        self.F = np.zeros((self.nx, self.nx))
+        self.Q = np.zeros((self.nx, self.nx))
+        self.F[: 3 * nq, : 3 * nq] = F_ca
+        self.Q[: 3 * nq, : 3 * nq] = Q_ca
+        self.F[3 * nq :, 3 * nq :] = phi * np.eye(9)
+        self.Q[3 * nq :, 3 * nq :] = sta_var * (1 - phi**2) * np.eye(9)
+        self.sta_var = sta_var
+        m = 12 + nq
+        self.H0 = np.zeros((m, self.nx))
+        self.H0[np.arange(3), self.ole_idx] = 1.0
+        self.H0[12 + np.arange(nq), np.arange(nq)] = 1.0
+        half = (arm.upper - arm.lower) / 2
+        self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
+        prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / dt)
+        self.R = np.concatenate(
+            [
+                np.broadcast_to(np.asarray(cfg.ole_sd_rad, float) ** 2, (3,)),
+                np.full(9, cfg.accel_sd**2),
+                prior_var,
+            ]
+        )
+        self.block_thr = np.array(
+            [chi2.ppf(1 - cfg.gate_prob, 1)] * 3 + [chi2.ppf(1 - cfg.gate_prob, 3)] * 3
+        )
+        self.P0_diag = np.concatenate(
+            [
+                np.full(nq, cfg.init_sd_q**2),
+                np.full(nq, cfg.init_sd_v**2),
+                np.full(nq, cfg.init_sd_a**2),
+                np.full(9, max(sta_var, 1e-12)),
+            ]
+        )
+
+    def measure(self, x: np.ndarray, hx: np.ndarray, H: np.ndarray) -> None:
+        """Fill hx (m,) and the accelerometer rows of H (m, nx) at state x (analytic)."""
+        nq = self.nq
+        q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq]
+        f, Hf = self.sm.specific_force_jacobian(q, v, a)
+        hx[:3] = q[self.ole_idx]
+        hx[12:] = q
+        d = x[3 * nq :]
+        for k in range(3):
+            r = slice(3 * k, 3 * k + 3)
+            fk, dk = f[r], d[r]
+            rows = slice(3 + 3 * k, 6 + 3 * k)
+            hx[rows] = fk - np.array(
+                [
+                    dk[1] * fk[2] - dk[2] * fk[1],
+                    dk[2] * fk[0] - dk[0] * fk[2],
+                    dk[0] * fk[1] - dk[1] * fk[0],
+                ]
+            )
+            H[rows, : 3 * nq] = Hf[r] - _skew(dk) @ Hf[r]
+            H[rows, 3 * nq + 3 * k : 3 * nq + 3 * k + 3] = _skew(fk)
+
+    def h(self, x: np.ndarray) -> np.ndarray:
+        """The stacked measurement at x (one kinematics pass, no Jacobian)."""
+        nq = self.nq
+        q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq]
+        f = self.sm.specific_force(q, v, a)
+        d = x[3 * nq :].reshape(3, 3)
+        acc = f - np.cross(d, f)
+        return np.concatenate([q[self.ole_idx], acc.ravel(), q])
+
+    def jacobian_fd(self, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+        """dh/dx by central differences (2 nx kinematics passes)."""
+        H = np.empty((self.H0.shape[0], x.size))
+        for i in range(x.size):
+            dx = np.zeros_like(x)
+            dx[i] = eps
+            H[:, i] = (self.h(x + dx) - self.h(x - dx)) / (2 * eps)
+        return H
+
+
+class Layout:
+    """Row selection for one pattern of available measurements (cached per pattern)."""
+
+    def __init__(self, mask: np.ndarray, nq: int) -> None:
+        avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.ones(nq, bool)])
+        self.idx = np.flatnonzero(avail)
+        self.n_meas = int(np.count_nonzero(avail[:12]))
+        remap = np.full(avail.size, -1)
+        remap[self.idx] = np.arange(self.idx.size)
+        self.scalar_blocks = np.flatnonzero(mask[:3])
+        self.scalar_rows = remap[self.scalar_blocks]
+        self.triple_blocks = 3 + np.flatnonzero(mask[3:])
+        self.triple_rows = np.array(
+            [remap[3 + 3 * (b - 3) + np.arange(3)] for b in self.triple_blocks], dtype=np.int64
+        ).reshape(-1, 3)
+        self.block_ids = np.concatenate([self.scalar_blocks, self.triple_blocks])

@@ -1,0 +1,267 @@
+"""EKF, smoother and paper method: Jacobians, filter equivalence, consistency, robustness."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from olearm import OlearmError, UnknownNameError
+from olearm.calibration import Measurements
+from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
+from olearm.estimation.kalman import GatedEKF
+from olearm.estimation.measurement import SensorModel
+from olearm.model import ArmModel
+from olearm.recording import Recording, RecordingMeta
+from olearm.simulate import SensorErrorModel, simulate_trajectory
+from olearm.trajectory import JointTrajectory, min_jerk, paper_protocol
+
+IDEAL = SensorErrorModel.ideal()
+
+
+def _rmse_deg(est_q: np.ndarray, true_q: np.ndarray) -> np.ndarray:
+    n = min(len(est_q), len(true_q))
+    return np.sqrt(np.mean(np.rad2deg(est_q[:n] - true_q[:n]) ** 2, axis=0))
+
+
+def _hold(pose_deg: list[float], seconds: float, rate: float = 100.0) -> JointTrajectory:
+    p = np.deg2rad(np.array(pose_deg))
+    t, q, qd, qdd = min_jerk([0.0, seconds], np.array([p, p]), rate)
+    return JointTrajectory(t, q, qd, qdd)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_specific_force_jacobian_matches_finite_differences(side: str) -> None:
+    arm = ArmModel.default(side)
+    sm = SensorModel(arm)
+    rng = np.random.default_rng(21)
+    for _ in range(8):
+        q = rng.uniform(arm.lower, arm.upper)
+        v, a = rng.normal(0, 2, 7), rng.normal(0, 10, 7)
+        f, H = sm.specific_force_jacobian(q, v, a)
+        f_fd, H_fd = sm.specific_force_jacobian_fd(q, v, a)
+        np.testing.assert_allclose(f, f_fd, atol=1e-12)
+        np.testing.assert_allclose(f, arm.specific_force(q, v, a).ravel(), atol=1e-12)
+        np.testing.assert_allclose(H, H_fd, atol=1e-7)
+
+
+def test_gated_update_equals_filterpy_update() -> None:
+    rng = np.random.default_rng(22)
+    n, m = 21, 19
+    A = rng.normal(size=(n, n))
+    P = A @ A.T + np.eye(n)
+    H = rng.normal(size=(m, n))
+    R = rng.uniform(0.1, 2.0, m)
+    x = rng.normal(size=(n, 1))
+    z = rng.normal(size=m)
+    ref = ExtendedKalmanFilter(n, m)
+    ours = GatedEKF(n, m)
+    for kf in (ref, ours):
+        kf.x, kf.P = x.copy(), P.copy()
+    ref.update(z[:, None], lambda _x: H, lambda xx: H @ xx, R=np.diag(R))
+    res = ours.update_gated(
+        z,
+        (H @ x)[:, 0],
+        H,
+        R,
+        np.array([0, 1]),
+        np.full(2, np.inf),
+        np.array([[2, 3, 4]]),
+        np.array([np.inf]),
+    )
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-10)
+    np.testing.assert_allclose(ours.P, ref.P, atol=1e-10)
+    y = z - (H @ x)[:, 0]
+    assert res.nis == pytest.approx(float(y @ np.linalg.solve(H @ P @ H.T + np.diag(R), y)))
+
+
+def test_ekf_tracks_ideal_protocol_closely() -> None:
+    sim = simulate_trajectory(paper_protocol(0, 0), err=IDEAL, seed=1)
+    arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
+    clean = EkfConfig(accel_sd=0.05, ole_sd_rad=float(np.deg2rad(0.1)), sta_sd_deg=0.0)
+    est = track(sim.recording, arm, sim.truth.calibration, "ekf", clean)
+    rmse = _rmse_deg(est.q, sim.truth.traj.q)
+    assert rmse.max() < 1.5, rmse
+    assert est.q_sd.shape == est.q.shape and np.all(est.q_sd > 0)
+
+
+def test_nis_within_chi_square_band() -> None:
+    """White sensor noise only, the filter told the truth about it and given a process
+    model that fits this smooth motion: the NIS sum is chi-square."""
+    err = dataclasses.replace(IDEAL, accel_noise_sd_g=0.02, ole_skin_sd_mm=0.1, ole_skin_bw_hz=49.0)
+    sim = simulate_trajectory(paper_protocol(1, 2), err=err, seed=2)
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    ole_sd = tuple(
+        np.hypot(0.1e-3, cal.ole[j].mm_per_count * 1e-3 / np.sqrt(12)) / cal.ole[j].radius_m
+        for j in cal.ole
+    )
+    cfg = EkfConfig(
+        accel_sd=0.02 * 9.80665,
+        ole_sd_rad=ole_sd,
+        sta_sd_deg=0.0,
+        accel_sd_joint=2.0,
+        accel_tau_s=0.5,
+    )
+    run = run_ekf(cal.apply(sim.recording), arm, cfg)
+    ok = np.isfinite(run.nis)
+    ok[:50] = False  # initial transient
+    total, dof = run.nis[ok].sum(), run.dof[ok].sum()
+    lo, hi = chi2.ppf(0.005, dof), chi2.ppf(0.995, dof)
+    assert lo < total < hi, (total / dof, lo / dof, hi / dof)
+
+
+def test_dropouts_degrade_gracefully() -> None:
+    sim = simulate_trajectory(paper_protocol(0, 1), seed=3)
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    meas = cal.apply(sim.recording)
+    present = meas.present.copy()
+    present[300:500, 1] = False  # the elbow node is silent for 2 s
+    present[600:610, :] = False  # and all nodes for 0.1 s
+    cut = dataclasses.replace(meas, present=present)
+    est = track_measurements(cut, arm, "ekf")
+    e = est.joint_names.index("elbow_flexion")
+    assert est.q_sd[499, e] > 5 * est.q_sd[299, e]
+    assert est.q_sd[560, e] < 2 * est.q_sd[299, e]
+    assert np.all(np.isfinite(est.q)) and np.all(est.q >= arm.lower - 1e-12)
+    assert est.dof[605] == 0
+    full = track_measurements(meas, arm, "ekf")
+    rm_full, rm_cut = _rmse_deg(full.q, sim.truth.traj.q), _rmse_deg(est.q, sim.truth.traj.q)
+    assert rm_cut.mean() < rm_full.mean() + 2.0
+
+
+def test_outliers_are_gated_and_counted() -> None:
+    sim = simulate_trajectory(paper_protocol(0, 2), seed=4)
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    meas = cal.apply(sim.recording)
+    rng = np.random.default_rng(5)
+    hit = rng.choice(np.arange(100, 900), 15, replace=False)
+    f = meas.f_sensor.copy()
+    f[hit, 1, 2] += 25.0  # forearm module: 2.5 g spikes
+    ole = meas.ole_angle.copy()
+    ole[hit[:5], 2] += np.deg2rad(40.0)  # wrist OLE glitches
+    bad = dataclasses.replace(meas, f_sensor=f, ole_angle=ole)
+    est = track_measurements(bad, arm, "ekf")
+    clean = track_measurements(meas, arm, "ekf")
+    assert est.counts["gated_accel_forearm"] >= 15
+    assert est.counts["gated_ole_wrist"] >= 5
+    assert np.all(est.rejected[hit, 4])
+    assert (
+        _rmse_deg(est.q, sim.truth.traj.q).mean()
+        < _rmse_deg(clean.q, sim.truth.traj.q).mean() + 0.3
+    )
+
+
+def test_saturated_samples_are_not_trusted() -> None:
+    sim = simulate_trajectory(paper_protocol(0, 3), seed=6)
+    cal = sim.truth.calibration
+    meas = cal.apply(sim.recording)
+    sat = meas.accel_saturated.copy()
+    sat[200:220, 2] = True
+    est = track_measurements(
+        dataclasses.replace(meas, accel_saturated=sat), ArmModel.default(lengths=cal.lengths)
+    )
+    assert est.counts["saturated_hand"] == int(np.sum(sat[:, 2] & meas.present[:, 2]))
+    assert np.all(np.isnan(est.innovation[200:220, 9:12]))
+
+
+def test_vertical_arm_stays_correct() -> None:
+    """The paper's task lifts the arm vertical, where eq. 4 is singular."""
+    traj = _hold([80, 170, 20, 60, 20, 10, 5], 3.0)
+    sim = simulate_trajectory(traj, seed=7)
+    arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
+    ekf = track(sim.recording, arm, sim.truth.calibration, "ekf")
+    paper = track(sim.recording, arm, sim.truth.calibration, "paper")
+    tail = slice(100, None)
+    e = arm.joint_index("shoulder_elevation")
+    err_ekf = np.abs(np.rad2deg(ekf.q[tail, e] - traj.q[tail, e]))
+    err_paper = np.abs(np.rad2deg(paper.q[tail, e] - traj.q[tail, e]))
+    assert err_ekf.max() < 5.0 and err_ekf.mean() < 2.0
+    assert err_paper.mean() > 30.0  # eq. 4 cannot tell up from down
+
+
+def test_hanging_arm_bounded_with_growing_uncertainty() -> None:
+    traj = _hold([0, 0, 0, 0, 0, 0, 0], 20.0)
+    sim = simulate_trajectory(traj, seed=8)
+    arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
+    est = track(sim.recording, arm, sim.truth.calibration, "ekf")
+    r, p, el = (
+        arm.joint_index(j) for j in ("shoulder_rotation", "forearm_pronation", "shoulder_elevation")
+    )
+    assert np.all(est.q >= arm.lower - 1e-12) and np.all(est.q <= arm.upper + 1e-12)
+    for j in (r, p):
+        assert est.q_sd[-1, j] > 2 * est.q_sd[10, j]
+        assert np.rad2deg(est.q_sd[-1, j]) > 10.0
+    assert np.rad2deg(est.q_sd[-1, el]) < 3.0
+    assert np.all(np.isfinite(est.q_sd))
+
+
+def test_smoother_beats_filter_and_naive_equals_fast() -> None:
+    sim = simulate_trajectory(paper_protocol(2, 0), seed=9)
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    meas = cal.apply(sim.recording)
+    ekf = track_measurements(meas, arm, "ekf")
+    smo = track_measurements(meas, arm, "smoother")
+    assert _rmse_deg(smo.q, sim.truth.traj.q).mean() < _rmse_deg(ekf.q, sim.truth.traj.q).mean()
+    assert np.all(smo.q_sd[:-1] <= ekf.q_sd[:-1] + 1e-12)
+    short = dataclasses.replace(
+        meas,
+        t=meas.t[:60],
+        ole_angle=meas.ole_angle[:60],
+        f_sensor=meas.f_sensor[:60],
+        accel_saturated=meas.accel_saturated[:60],
+        present=meas.present[:60],
+    )
+    fast = track_measurements(short, arm, "ekf")
+    naive = track_measurements(short, arm, "ekf_naive")
+    np.testing.assert_allclose(naive.q, fast.q, atol=1e-6)
+
+
+def test_bad_input_to_track() -> None:
+    sim = simulate_trajectory(paper_protocol(0, 0), seed=10)
+    with pytest.raises(OlearmError, match="needs a Recording"):
+        track("rec.csv")  # type: ignore[arg-type]
+    with pytest.raises(UnknownNameError, match="unknown method 'kalman'"):
+        track(sim.recording, method="kalman")
+    with pytest.raises(OlearmError, match="model is left"):
+        track(sim.recording, arm=ArmModel.default("left"))
+    with pytest.raises(OlearmError, match="empty"):
+        track(Recording({}, RecordingMeta()))
+    with pytest.raises(OlearmError, match="human arm"):
+        from olearm.dh import table_i
+
+        track(sim.recording, arm=ArmModel.from_dh(table_i(0, 0.3, 0, 0.25)))
+    meas = sim.truth.calibration.apply(sim.recording)
+    t = meas.t.copy()
+    t[5:] += 0.003
+    with pytest.raises(OlearmError, match="uniform time grid"):
+        track_measurements(dataclasses.replace(meas, t=t), ArmModel.default())
+    nan = dataclasses.replace(meas, f_sensor=np.full_like(meas.f_sensor, np.nan))
+    est = track_measurements(nan, ArmModel.default())  # NaN samples count as absent
+    assert np.all(np.isfinite(est.q))
+
+
+def test_estimate_exports(tmp_path: object) -> None:
+    from pathlib import Path
+
+    from olearm.estimation import Estimate
+
+    sim = simulate_trajectory(paper_protocol(0, 0), seed=11)
+    est = track(sim.recording, calibration=sim.truth.calibration)
+    out = Path(str(tmp_path))
+    est.to_csv(out / "a.csv")
+    back = Estimate.read_csv(out / "a.csv")
+    np.testing.assert_allclose(back.q, est.q, atol=1e-7)
+    np.testing.assert_allclose(back.q_sd, est.q_sd, atol=1e-7)
+    est.to_mot(out / "a.mot")
+    lines = (out / "a.mot").read_text().splitlines()
+    assert lines[lines.index("endheader") + 1].split("\t")[0] == "time"
+    assert f"nRows={est.t.size}" in lines
+    R = est.segment_orientations(ArmModel.default(lengths=sim.truth.calibration.lengths))
+    assert R["hand"].shape == (est.t.size, 3, 3)
