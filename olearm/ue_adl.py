@@ -1,0 +1,559 @@
+"""Real right-arm motion from the UE_ADLdatabase (Vicon markers) in the olearm arm convention.
+
+Source data: UE_ADLdatabase by Mia Huang, San Francisco State University
+(github.com/MiaH-kin/UE_ADLdatabase, commit d196e59b, 2021-12-29), MIT licence.
+
+Thorax frame (fixed in the lab, trunk kept still): x anterior (lab Y), y left (lab -X),
+z up (lab Z), origin at the trial's mean glenohumeral (GH) centre. Joint chain (intrinsic)::
+
+    R_thorax_humerus  = Rz(q0) R_-x(q1) Rz(q2)
+    R_humerus_forearm = R_-y(q3) Rz(q4)
+    R_forearm_hand    = Rx(q5) Ry(q6)
+
+See ``docs/ue_adl.md`` for the processing and the measured accuracy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
+from olearm.mocap import (
+    MarkerData,
+    RigidCluster,
+    differentiate,
+    fill_marker_gaps,
+    functional_joint_centre,
+    lowpass,
+    read_vicon_csv,
+    reconstruct,
+)
+
+__all__ = [
+    "JOINT_LIMITS_DEG",
+    "JOINT_NAMES",
+    "R_LAB_THORAX",
+    "SEGMENTS",
+    "MocapTrial",
+    "Participant",
+    "SubjectCalibration",
+    "available_trials",
+    "calibrate_subject",
+    "fit_joint_angles",
+    "load_trial",
+    "process_trial",
+    "read_adlinfo",
+    "save_trial",
+    "segment_rotations",
+    "sensor_points",
+    "trial_from_markers",
+]
+
+FloatArray = NDArray[np.float64]
+
+JOINT_NAMES: tuple[str, ...] = tuple(
+    "shoulder_plane shoulder_elevation shoulder_rotation elbow_flexion forearm_pronation"
+    " wrist_flexion wrist_deviation".split()
+)
+JOINT_LIMITS_DEG = np.array(
+    [[-90, 150], [-30, 180], [-90, 110], [-10, 150], [-90, 90], [-70, 80], [-25, 40]], float
+)
+SEGMENTS = ("upper_arm", "forearm", "hand")
+R_LAB_THORAX = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+"""Columns: thorax x, y, z axes in lab coordinates."""
+
+_AXES = np.array(
+    [[0, 0, 1], [-1, 0, 0], [0, 0, 1], [0, -1, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0]], float
+)
+_SEG_END = (3, 5, 7)
+_CLUSTERS = ("RSHO", "RUAR", "RLAR", "RHAN")
+_LANDMARKS = ("RLEP", "RMEP", "RSPR", "RSPU")
+_STYL = ("RHAN", "RLAR")
+_DATA = "data/ue_adl"
+_ARRAYS = ("t", "q", "qd", "qdd", "gh_centre", "ik_residual_deg")
+_PER_SEGMENT = {"R": "R_thorax_segment", "p": "p_thorax_sensor", "a": "a_thorax_sensor"}
+
+
+def segment_rotations(q: ArrayLike) -> dict[str, FloatArray]:
+    """Model segment orientations ``R_thorax_segment`` for joint angles ``q`` (rad).
+
+    Args:
+        q: ``(7,)`` or ``(n, 7)`` joint angles in :data:`JOINT_NAMES` order (rad).
+
+    Returns:
+        'upper_arm', 'forearm', 'hand' -> ``(3, 3)`` or ``(n, 3, 3)`` rotation matrices.
+    """
+    qa = np.asarray(q, dtype=np.float64)
+    if qa.shape[-1:] != (7,) or qa.ndim > 2:
+        raise ShapeError("q", "(7,) or (n, 7)", qa.shape)
+    q2 = np.atleast_2d(qa)
+    sh = Rotation.from_euler("ZXZ", np.stack([q2[:, 0], -q2[:, 1], q2[:, 2]], axis=1))
+    el = Rotation.from_euler("YZ", np.stack([-q2[:, 3], q2[:, 4]], axis=1))
+    wr = Rotation.from_euler("XY", q2[:, 5:7])
+    out = {"upper_arm": sh, "forearm": sh * el, "hand": sh * el * wr}
+    return {k: (v.as_matrix()[0] if qa.ndim == 1 else v.as_matrix()) for k, v in out.items()}
+
+
+def sensor_points(upper_arm_m: float, forearm_m: float) -> dict[str, FloatArray]:
+    """Tracker module positions (m) in their segment frames, for segment lengths (m)."""
+    return {
+        "upper_arm": np.array([0.0, -0.045, -0.6 * upper_arm_m]),
+        "forearm": np.array([0.0, -0.035, -0.7 * forearm_m]),
+        "hand": np.array([0.0, -0.02, -0.04]),
+    }
+
+
+def _hat(v: FloatArray) -> FloatArray:
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def _jl_inv(phi: FloatArray) -> FloatArray:
+    th = float(np.linalg.norm(phi))
+    k = _hat(phi)
+    c = 1 / 12 if th < 1e-6 else 1 / th**2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
+    return np.eye(3) - 0.5 * k + c * (k @ k)
+
+
+def _chain(q: FloatArray) -> FloatArray:
+    """Cumulative rotations ``A[k]`` before joint ``k`` (``A[7]`` = hand), ``(8, 3, 3)``."""
+    step = Rotation.from_rotvec(_AXES * q[:, None]).as_matrix()
+    acc = np.empty((8, 3, 3))
+    acc[0] = np.eye(3)
+    for k in range(7):
+        acc[k + 1] = acc[k] @ step[k]
+    return acc
+
+
+def _euler_guess(meas: FloatArray) -> FloatArray:
+    a, b, c = Rotation.from_matrix(meas[0]).as_euler("ZXZ")
+    shoulder = np.angle(np.exp(1j * np.array([a + np.pi, b, c + np.pi])))
+    el = Rotation.from_matrix(meas[0].T @ meas[1]).as_euler("YZX")
+    wr = Rotation.from_matrix(meas[1].T @ meas[2]).as_euler("XYZ")
+    return np.concatenate([shoulder, [-el[0], el[1]], wr[:2]])
+
+
+def _solve(meas: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    def fun(q: FloatArray) -> FloatArray:
+        acc = _chain(q)
+        err = np.einsum("sji,sjk->sik", acc[list(_SEG_END)], meas)
+        return np.asarray(Rotation.from_matrix(err).as_rotvec().reshape(9))
+
+    def jac(q: FloatArray) -> FloatArray:
+        acc = _chain(q)
+        r = fun(q).reshape(3, 3)
+        out = np.zeros((9, 7))
+        for s, end in enumerate(_SEG_END):
+            ji = _jl_inv(r[s])
+            for k in range(end):
+                out[3 * s : 3 * s + 3, k] = -ji @ (acc[end].T @ (acc[k] @ _AXES[k]))
+        return out
+
+    start = np.clip(x0, lo + 1e-9, hi - 1e-9)
+    res = least_squares(fun, start, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    return np.asarray(res.x)
+
+
+def fit_joint_angles(
+    R_thorax_segment: Mapping[str, ArrayLike], q_init: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Joint angles per frame by bounded least squares on the three segment orientations.
+
+    Per frame the residual is the rotation vector of ``R_model(q)^T R_measured`` for each
+    segment (9 residuals); the fit is warm-started from the previous frame (the first frame
+    and the first after a gap start from an Euler decomposition) and bounded by
+    :data:`JOINT_LIMITS_DEG`.
+
+    Args:
+        R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
+            orientations; frames with NaN give NaN.
+        q_init: optional ``(7,)`` start for the first frame (rad).
+
+    Returns:
+        ``q (n, 7)`` (rad) and the per-segment orientation residual ``(n, 3)`` (deg).
+
+    Raises:
+        OlearmError: a segment is missing.
+        ShapeError: wrong array shapes.
+    """
+    missing = [s for s in SEGMENTS if s not in R_thorax_segment]
+    if missing:
+        raise OlearmError(f"R_thorax_segment lacks {missing}")
+    arrs = [np.asarray(R_thorax_segment[s], np.float64) for s in SEGMENTS]
+    for s, r in zip(SEGMENTS, arrs, strict=True):
+        if r.ndim != 3 or r.shape[1:] != (3, 3) or r.shape[0] != arrs[0].shape[0]:
+            raise ShapeError(f"R_thorax_segment['{s}']", f"({arrs[0].shape[0]}, 3, 3)", r.shape)
+    if q_init is not None and np.shape(q_init) != (7,):
+        raise ShapeError("q_init", "(7,)", np.shape(q_init))
+    meas = np.stack(arrs, axis=1)
+    lo, hi = np.deg2rad(JOINT_LIMITS_DEG).T
+    n = meas.shape[0]
+    q = np.full((n, 7), np.nan)
+    resid = np.full((n, 3), np.nan)
+    prev = None if q_init is None else np.asarray(q_init, np.float64)
+    for i in range(n):
+        if np.isnan(meas[i]).any():
+            prev = None
+            continue
+        q[i] = _solve(meas[i], _euler_guess(meas[i]) if prev is None else prev, lo, hi)
+        prev = q[i]
+        model = _chain(q[i])[list(_SEG_END)]
+        err = Rotation.from_matrix(np.einsum("sji,sjk->sik", model, meas[i])).magnitude()
+        resid[i] = np.rad2deg(err)
+    return q, resid
+
+
+@dataclass(frozen=True, eq=False)
+class Participant:
+    """One row of ADLinfo.xlsx.
+
+    Attributes:
+        subject: e.g. 'ADL001'.
+        height_m: body height (m).
+        mass_kg: body mass (kg).
+        upper_arm_m: side ('L', 'R') -> measured upper-arm length (m).
+        forearm_m: side ('L', 'R') -> measured forearm length (m).
+    """
+
+    subject: str
+    height_m: float
+    mass_kg: float
+    upper_arm_m: Mapping[str, float]
+    forearm_m: Mapping[str, float]
+
+
+def read_adlinfo(path: str | Path) -> dict[str, Participant]:
+    """Participants with complete data in ADLinfo.xlsx (lengths there are in mm).
+
+    Raises:
+        FormatError: missing column or non-numeric value.
+    """
+    import openpyxl
+
+    try:
+        rows = list(openpyxl.load_workbook(path, data_only=True).active.iter_rows(values_only=True))
+    except (OSError, ValueError, KeyError) as exc:
+        raise FormatError(f"cannot read workbook: {exc}", source=str(path)) from exc
+    head = [str(h).strip() if h is not None else "" for h in rows[0]]
+    need = ("Participant", "Height", "Weight", "LUA", "LLA", "RUA", "RLA")
+    for col in need:
+        if col not in head:
+            raise FormatError("missing column", source=str(path), line=1, field=col)
+    idx = {c: head.index(c) for c in need}
+    out = {}
+    for line, row in enumerate(rows[1:], start=2):
+        vals = [row[idx[c]] for c in need[1:]]
+        if row[idx["Participant"]] is None or all(v is None for v in vals):
+            continue
+        for c, v in zip(need[1:], vals, strict=True):
+            if not isinstance(v, int | float):
+                raise FormatError(f"{v!r} is not a number", source=str(path), line=line, field=c)
+        h, m, lua, lla, rua, rla = (float(v) for v in vals)
+        subj = str(row[idx["Participant"]])
+        out[subj] = Participant(
+            subj, h, m, {"L": lua / 1e3, "R": rua / 1e3}, {"L": lla / 1e3, "R": rla / 1e3}
+        )
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class SubjectCalibration:
+    """Where the anatomical points and frames sit in the marker clusters (right arm).
+
+    Attributes:
+        subject: subject prefix of the marker names.
+        clusters: 'RSHO', 'RUAR', 'RLAR', 'RHAN' -> cluster shape from the static trial.
+        gh_acromion: GH centre in the acromion (RSHO) cluster frame (m).
+        gh_upper_arm: GH centre in the upper-arm (RUAR) cluster frame (m).
+        gh_residual_m: per-frame distance (m) between the two GH estimates, over all the
+            frames used by the functional fit.
+        landmarks: 'MARKER/CLUSTER' -> local coordinates (m) of 'RLEP', 'RMEP' in RUAR and
+            'RSPR', 'RSPU' in both RHAN and RLAR.
+        R_handcluster_hand: hand anatomical frame in the hand cluster frame (static trial
+            with the wrist taken as neutral).
+    """
+
+    subject: str
+    clusters: Mapping[str, RigidCluster]
+    gh_acromion: FloatArray
+    gh_upper_arm: FloatArray
+    gh_residual_m: FloatArray
+    landmarks: Mapping[str, FloatArray]
+    R_handcluster_hand: FloatArray
+
+
+def _poses(data: MarkerData, clusters: Mapping[str, RigidCluster]) -> dict[str, tuple]:
+    return {c: cl.pose(data.stack(cl.names)) for c, cl in clusters.items()}
+
+
+def _frame(z_from: FloatArray, z_to: FloatArray, v: FloatArray, v_is_x: bool) -> FloatArray:
+    """Frames ``(n, 3, 3)`` with z along ``z_to - z_from`` and x (or y) closest to ``v``."""
+    z = z_to - z_from
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    w = np.cross(z, v) if v_is_x else np.cross(v, z)
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    x, y = (np.cross(w, z), w) if v_is_x else (w, np.cross(z, w))
+    return np.stack([x, y, z], axis=2)
+
+
+def _arm_frames(
+    cal: SubjectCalibration, poses: Mapping[str, tuple], styloids: str = "RHAN"
+) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
+    """Anatomical orientations and origins in lab coordinates (m)."""
+    if styloids not in ("RHAN", "RLAR"):
+        raise UnknownNameError("styloid cluster", styloids, ("RHAN", "RLAR"))
+    (ru, ou, _), (rs, os_, _), (rh, oh, _) = (poses[c] for c in ("RUAR", styloids, "RHAN"))
+    lm = cal.landmarks
+    lep, mep = reconstruct(ru, ou, lm["RLEP/RUAR"]), reconstruct(ru, ou, lm["RMEP/RUAR"])
+    spr = reconstruct(rs, os_, lm[f"RSPR/{styloids}"])
+    spu = reconstruct(rs, os_, lm[f"RSPU/{styloids}"])
+    gh, ejc, wjc = reconstruct(ru, ou, cal.gh_upper_arm), 0.5 * (lep + mep), 0.5 * (spr + spu)
+    rot = {
+        "upper_arm": _frame(ejc, gh, mep - lep, v_is_x=False),
+        "forearm": _frame(wjc, ejc, spr - spu, v_is_x=True),
+        "hand": np.einsum("nij,jk->nik", rh, cal.R_handcluster_hand),
+    }
+    wjc_hand = 0.5 * (reconstruct(rh, oh, lm["RSPR/RHAN"]) + reconstruct(rh, oh, lm["RSPU/RHAN"]))
+    return rot, {"upper_arm": gh, "forearm": ejc, "hand": wjc_hand, "wrist": wjc}
+
+
+def calibrate_subject(static: MarkerData, functional: Sequence[MarkerData]) -> SubjectCalibration:
+    """Place the GH centre, epicondyles, styloids and hand frame in the marker clusters.
+
+    The GH centre is the functional (SCoRE) centre of the upper-arm cluster relative to the
+    acromion cluster over all ``functional`` trials; the landmarks come from ``static``
+    (epicondyles in the upper-arm cluster, styloids in both the hand and forearm clusters).
+
+    Args:
+        static: the subject's static trial (landmarks visible).
+        functional: dynamic trials of the same subject (gaps are ignored).
+
+    Raises:
+        OlearmError: missing markers, or no dynamic trial.
+    """
+    miss = [
+        m
+        for m in (*_LANDMARKS, *(f"{c}{i}" for c in _CLUSTERS for i in range(1, 5)))
+        if m not in static.positions
+    ]
+    if miss:
+        raise OlearmError(f"{static.source}: static trial lacks markers {miss}")
+    if not functional:
+        raise OlearmError("calibrate_subject needs at least one dynamic trial")
+    clusters = {}
+    for c in _CLUSTERS:
+        names = [f"{c}{i}" for i in range(1, 5)]
+        clusters[c] = RigidCluster.from_markers(names, static.stack(names))
+    ps = [_poses(d, {k: clusters[k] for k in ("RSHO", "RUAR")}) for d in functional]
+    cat = [np.concatenate([p[c][j] for p in ps]) for c in ("RSHO", "RUAR") for j in (0, 1)]
+    gh_a, gh_u, dist = functional_joint_centre(*cat)
+    st = _poses(static, clusters)
+    lm = {
+        f"{m}/{c}": clusters[c].to_local(st[c][0], st[c][1], static.marker(m))
+        for m, cs in zip(_LANDMARKS, (("RUAR",), ("RUAR",), _STYL, _STYL), strict=True)
+        for c in cs
+    }
+    cal = SubjectCalibration(static.subject, clusters, gh_a, gh_u, dist, lm, np.eye(3))
+    rot, _ = _arm_frames(cal, st)
+    rel = np.einsum("nji,njk->nik", st["RHAN"][0], rot["forearm"])
+    r_hc_hand = Rotation.from_matrix(rel[~np.isnan(rel).any(axis=(1, 2))]).mean().as_matrix()
+    return SubjectCalibration(static.subject, clusters, gh_a, gh_u, dist, lm, r_hc_hand)
+
+
+@dataclass(frozen=True, eq=False)
+class MocapTrial:
+    """One trial of real arm motion in the olearm convention (right arm, thorax frame).
+
+    Attributes:
+        name: trial name, e.g. 'ADL001DR1'.
+        rate_hz: sampling rate (Hz).
+        t: ``(n,)`` time (s) from the trial's first frame.
+        q: ``(n, 7)`` fitted joint angles (rad), :data:`JOINT_NAMES` order.
+        qd: ``(n, 7)`` joint rates (rad/s) of the low-passed ``q``.
+        qdd: ``(n, 7)`` joint accelerations (rad/s^2) of the low-passed ``q``.
+        R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
+            (unfiltered) orientations.
+        p_thorax_sensor: segment -> ``(n, 3)`` measured sensor-point positions (m),
+            unfiltered, including the real GH motion.
+        a_thorax_sensor: segment -> ``(n, 3)`` their accelerations (m/s^2, gravity not
+            included) from the low-passed positions.
+        gh_centre: ``(n, 3)`` measured GH centre (m); zero mean by choice of origin.
+        lengths: 'upper_arm', 'forearm' (from landmarks, m), 'upper_arm_adlinfo',
+            'forearm_adlinfo', 'height' (ADLinfo.xlsx, m; NaN if unknown).
+        ik_residual_deg: ``(n, 3)`` per-segment orientation misfit of ``q`` (deg).
+        cutoff_hz: low-pass cutoff used for the derivatives (Hz).
+    """
+
+    name: str
+    rate_hz: float
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    R_thorax_segment: Mapping[str, FloatArray]
+    p_thorax_sensor: Mapping[str, FloatArray]
+    a_thorax_sensor: Mapping[str, FloatArray]
+    gh_centre: FloatArray
+    lengths: Mapping[str, float]
+    ik_residual_deg: FloatArray
+    cutoff_hz: float
+
+
+def trial_from_markers(
+    name: str,
+    data: MarkerData,
+    cal: SubjectCalibration,
+    *,
+    participant: Participant | None = None,
+    cutoff_hz: float = 6.0,
+    max_gap_frames: int = 10,
+    styloids: str = "RHAN",
+) -> MocapTrial:
+    """Process one dynamic trial with a subject calibration.
+
+    Args:
+        name: trial name.
+        data: the trial's markers.
+        cal: the subject's calibration.
+        participant: measured anthropometry, for ``lengths``.
+        cutoff_hz: low-pass cutoff before differentiation (Hz).
+        max_gap_frames: longest cluster-marker gap to interpolate (frames).
+        styloids: cluster that carries the styloids (hence the wrist centre and the
+            forearm's axial rotation): 'RHAN' (default, see docs/ue_adl.md) or 'RLAR'.
+
+    Raises:
+        OlearmError: a cluster marker has a gap longer than ``max_gap_frames`` (trim it).
+    """
+    names = [n for cl in cal.clusters.values() for n in cl.names]
+    data, gaps = fill_marker_gaps(data, max_gap_frames, names)
+    if any(not g.filled for g in gaps):
+        bad = [f"{g.marker}[{g.start}:{g.stop}]" for g in gaps if not g.filled]
+        raise OlearmError(f"{name}: unfillable marker gaps {bad}")
+    rot_lab, org_lab = _arm_frames(cal, _poses(data, cal.clusters), styloids)
+    origin = org_lab["upper_arm"].mean(axis=0)
+    rot = {s: np.einsum("ji,njk->nik", R_LAB_THORAX, rot_lab[s]) for s in SEGMENTS}
+    org = {s: (org_lab[s] - origin) @ R_LAB_THORAX for s in SEGMENTS}
+    ejc_local = 0.5 * (cal.landmarks["RLEP/RUAR"] + cal.landmarks["RMEP/RUAR"])
+    l_ua = float(np.linalg.norm(cal.gh_upper_arm - ejc_local))
+    l_fa = float(np.median(np.linalg.norm(org_lab["forearm"] - org_lab["wrist"], axis=1)))
+    pts = sensor_points(l_ua, l_fa)
+    p = {s: org[s] + np.einsum("nij,j->ni", rot[s], pts[s]) for s in SEGMENTS}
+    fs = data.rate_hz
+    a = {s: differentiate(differentiate(lowpass(p[s], fs, cutoff_hz), fs), fs) for s in SEGMENTS}
+    q, resid = fit_joint_angles(rot)
+    qd = differentiate(lowpass(q, fs, cutoff_hz), fs)
+    part, nan = participant, float("nan")
+    lengths = {
+        "upper_arm": l_ua,
+        "forearm": l_fa,
+        "upper_arm_adlinfo": nan,
+        "forearm_adlinfo": nan,
+        "height": nan,
+    }
+    if part is not None:
+        lengths |= {
+            "upper_arm_adlinfo": part.upper_arm_m["R"],
+            "height": part.height_m,
+            "forearm_adlinfo": part.forearm_m["R"],
+        }
+    t = np.asarray((data.frames - data.frames[0]) / fs, dtype=np.float64)
+    arrays = {"t": t, "q": q, "qd": qd, "qdd": differentiate(qd, fs), "ik_residual_deg": resid}
+    return MocapTrial(
+        name,
+        fs,
+        R_thorax_segment=rot,
+        p_thorax_sensor=p,
+        a_thorax_sensor=a,
+        gh_centre=org["upper_arm"],
+        lengths=lengths,
+        cutoff_hz=cutoff_hz,
+        **arrays,
+    )
+
+
+def process_trial(
+    raw_csv: str | Path,
+    static_csv: str | Path,
+    *,
+    functional_csvs: Sequence[str | Path] = (),
+    adlinfo_xlsx: str | Path | None = None,
+    name: str | None = None,
+    cutoff_hz: float = 6.0,
+    max_gap_frames: int = 10,
+) -> MocapTrial:
+    """Process one raw dynamic trial from its Vicon CSV and the subject's static CSV.
+
+    Args:
+        raw_csv: dynamic trial.
+        static_csv: the subject's static trial.
+        functional_csvs: more dynamic trials of the subject for the GH-centre fit (the
+            trial itself is always used).
+        adlinfo_xlsx: optional ADLinfo.xlsx for the measured lengths.
+        name: trial name; default the file stem.
+        cutoff_hz: low-pass cutoff before differentiation (Hz).
+        max_gap_frames: longest cluster-marker gap to interpolate (frames).
+    """
+    data = read_vicon_csv(raw_csv)
+    extra = [read_vicon_csv(f) for f in functional_csvs]
+    cal = calibrate_subject(read_vicon_csv(static_csv), [data, *extra])
+    part = read_adlinfo(adlinfo_xlsx).get(data.subject) if adlinfo_xlsx else None
+    return trial_from_markers(
+        name or Path(raw_csv).stem,
+        data,
+        cal,
+        participant=part,
+        cutoff_hz=cutoff_hz,
+        max_gap_frames=max_gap_frames,
+    )
+
+
+def save_trial(trial: MocapTrial, path: str | Path, dtype: type = np.float32) -> None:
+    """Write a trial to a compressed .npz (arrays cast to ``dtype``, time kept float64)."""
+    arrs = {k: getattr(trial, k).astype(dtype) for k in _ARRAYS[1:]}
+    for prefix, field in _PER_SEGMENT.items():
+        arrs |= {f"{prefix}_{s}": getattr(trial, field)[s].astype(dtype) for s in SEGMENTS}
+    meta = {"name": np.array(trial.name), "scalars": np.array([trial.rate_hz, trial.cutoff_hz])}
+    meta |= {"lengths_keys": np.array(list(trial.lengths)), "t": trial.t}
+    np.savez_compressed(path, lengths=np.array(list(trial.lengths.values())), **meta, **arrs)  # type: ignore[arg-type]
+
+
+def _load_npz(path: Any) -> MocapTrial:
+    with path.open("rb") as fh, np.load(fh) as z:
+        f = {k: z[k] for k in z.files}
+    g = {k: np.asarray(v, np.float64) for k, v in f.items() if v.dtype.kind == "f"}
+    seg: dict[str, Any] = {
+        fld: {s: g[f"{p}_{s}"] for s in SEGMENTS} for p, fld in _PER_SEGMENT.items()
+    }
+    for s, r in seg["R_thorax_segment"].items():
+        u, _, vt = np.linalg.svd(r)
+        seg["R_thorax_segment"][s] = u @ vt
+    lengths = dict(zip(f["lengths_keys"].tolist(), g["lengths"].tolist(), strict=True))
+    rate, cutoff = g["scalars"].tolist()
+    arrays: dict[str, Any] = {k: g[k] for k in _ARRAYS}
+    return MocapTrial(str(f["name"]), rate, lengths=lengths, cutoff_hz=cutoff, **arrays, **seg)
+
+
+def available_trials() -> tuple[str, ...]:
+    """Names of the trials shipped in ``olearm/data/ue_adl``."""
+    folder = resources.files("olearm").joinpath(_DATA)
+    return tuple(sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".npz")))
+
+
+def load_trial(name: str) -> MocapTrial:
+    """Load a shipped trial (e.g. 'ADL001DR1'); rotations are re-orthonormalised.
+
+    Raises:
+        UnknownNameError: no such shipped trial.
+    """
+    known = available_trials()
+    if name not in known:
+        raise UnknownNameError("trial", name, known)
+    return _load_npz(resources.files("olearm").joinpath(_DATA, f"{name}.npz"))
