@@ -317,7 +317,7 @@ class Recording:
         return AlignedSamples(t0 + dt * np.arange(m), present, enc, acc, dup)
 
 
-def _parse_rows(lines: Iterable[str], source: str, allow_truncated: bool) -> dict[int, list]:
+def _parse_rows(lines: Iterable[str], source: str) -> dict[int, list]:
     reader = csv.reader(lines)
     try:
         header = next(reader)
@@ -409,8 +409,9 @@ def read_recording(
     Args:
         path: CSV file.
         meta: metadata to use instead of the sidecar.
-        allow_truncated: accept a final line without newline that fails to parse (what a
-            crash mid-write leaves) by dropping it with a warning; otherwise it is an error.
+        allow_truncated: drop a final line without its newline (what a crash mid-write
+            leaves, even when what is left still parses) with a warning; by default such
+            a line is an error.
 
     Returns:
         The recording.
@@ -425,20 +426,17 @@ def read_recording(
     except (OSError, UnicodeDecodeError) as exc:
         raise OlearmError(f"cannot read recording {p}: {exc}") from exc
     lines = text.splitlines(keepends=True)
-    try:
-        per_node = _parse_rows(lines, str(p), allow_truncated)
-    except FormatError as exc:
-        tail_partial = bool(lines) and not lines[-1].endswith(("\n", "\r"))
-        if allow_truncated and tail_partial and exc.line == len(lines):
-            warnings.warn(f"{p}: dropped truncated final line {exc.line}", stacklevel=2)
-            per_node = _parse_rows(lines[:-1], str(p), False)
-        else:
-            if tail_partial and exc.line == len(lines):
-                raise FormatError(
-                    f"{exc.args[0]} (final line has no newline: truncated write? "
-                    "pass allow_truncated=True to drop it)"
-                ) from exc
-            raise
+    if len(lines) > 1 and not lines[-1].endswith(("\n", "\r")):
+        if not allow_truncated:
+            raise FormatError(
+                "final line has no newline: a truncated write? (allow_truncated=True, or "
+                "--allow-truncated, drops it)",
+                source=str(p),
+                line=len(lines),
+            )
+        warnings.warn(f"{p}: dropped truncated final line {len(lines)}", stacklevel=2)
+        lines = lines[:-1]
+    per_node = _parse_rows(lines, str(p))
     if meta is None:
         side = p.with_suffix(".json")
         if side.exists():

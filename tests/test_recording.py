@@ -104,9 +104,11 @@ def test_bad_header_and_empty(tmp_path: Path) -> None:
         read_recording(tmp_path / "missing.csv")
 
 
-def test_truncated_tail(tmp_path: Path) -> None:
+@pytest.mark.parametrize("tail", ["0.002000,D,wrist,3,7,10", "0.002000,D,wrist,3,7,10,2,39"])
+def test_truncated_tail(tmp_path: Path, tail: str) -> None:
+    """A last line without newline is refused even when what is left still parses."""
     p = tmp_path / "r.csv"
-    p.write_text(GOOD + "0.002000,D,wrist,3,7,10")
+    p.write_text(GOOD + tail)
     with pytest.raises(FormatError, match="truncated"):
         read_recording(p, meta=RecordingMeta())
     with pytest.warns(UserWarning, match="dropped truncated final line 4"):
