@@ -190,6 +190,7 @@ def run_ekf(
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
     masks = np.concatenate([ole_ok_all, acc_ok_all], axis=1)
     layouts: dict[bytes, Layout] = {}
+    streaking = False
     ole_z = meas.ole_angle
     f_z = meas.f_sensor.reshape(n, 9)
 
@@ -199,15 +200,18 @@ def run_ekf(
         if keep_covariances:
             Xp[i] = kf.x[:, 0]
             Pp[i] = kf.P
-        key = masks[i].tobytes()
+        with_prior = (i - first) % fm.prior_every == 0
+        key = masks[i].tobytes() + (b"p" if with_prior else b"")
         lay = layouts.get(key)
         if lay is None:
-            lay = layouts[key] = Layout(masks[i], nq)
+            lay = layouts[key] = Layout(masks[i], nq, with_prior, fm.block_thr)
         z[:3] = ole_z[i]
         z[3:12] = f_z[i]
-        open_gate = streak < cfg.max_rejects
-        s_thr = np.where(open_gate[lay.scalar_blocks], fm.block_thr[lay.scalar_blocks], np.inf)
-        t_thr = np.where(open_gate[lay.triple_blocks], fm.block_thr[lay.triple_blocks], np.inf)
+        s_thr, t_thr = lay.s_thr, lay.t_thr
+        if streaking:
+            open_gate = streak < cfg.max_rejects
+            s_thr = np.where(open_gate[lay.scalar_blocks], s_thr, np.inf)
+            t_thr = np.where(open_gate[lay.triple_blocks], t_thr, np.inf)
         idx = lay.idx
         if naive:
             res = _naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
@@ -222,24 +226,26 @@ def run_ekf(
                 s_thr,
                 lay.triple_rows,
                 t_thr,
-                nis_rows=lay.n_meas,
+                nis_rows=lay.n_meas if lay.with_prior else None,
             )
-        rej = np.zeros(6, bool)
-        if res.rejected_blocks:
-            rej[lay.block_ids[list(res.rejected_blocks)]] = True
-        seen = np.zeros(6, bool)
-        seen[lay.block_ids] = True
-        streak[rej] += 1
-        streak[seen & ~rej] = 0
-        rejected[i] = rej
+        if res.rejected_blocks or streaking:
+            rej = np.zeros(6, bool)
+            if res.rejected_blocks:
+                rej[lay.block_ids[list(res.rejected_blocks)]] = True
+            seen = np.zeros(6, bool)
+            seen[lay.block_ids] = True
+            streak[rej] += 1
+            streak[seen & ~rej] = 0
+            rejected[i] = rej
+            streaking = bool(streak.any())
         innov[i, idx[: lay.n_meas]] = res.innovation[: lay.n_meas]
         dof[i] = res.dof
         if res.dof:
             nis[i] = res.nis
         xs = kf.x[:, 0]
         qs = xs[:nq]
-        lo_hit, hi_hit = qs < lower, qs > upper
-        if lo_hit.any() or hi_hit.any():
+        if ((qs - lower) * (qs - upper) > 0).any():
+            lo_hit, hi_hit = qs < lower, qs > upper
             qs[lo_hit], qs[hi_hit] = lower[lo_hit], upper[hi_hit]
             vs = xs[nq : 2 * nq]
             vs[lo_hit & (vs < 0)] = 0.0

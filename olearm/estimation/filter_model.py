@@ -24,7 +24,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from olearm.arm_urdf import OLE_JOINTS
-from olearm.errors import UnknownNameError
+from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.kalman import constant_acceleration, singer
 from olearm.estimation.measurement import SensorModel
 from olearm.model import ArmModel
@@ -49,6 +49,8 @@ class EkfConfig:
         sta_tau_s: its correlation time [s].
         prior_sd_frac: neutral-pose prior SD as a fraction of each joint's half range.
         prior_window_s: the prior's information is spread over this time [s].
+        prior_every: the prior rows join the update every this many steps (their
+            weight scaled to match), so most updates are smaller.
         gate_prob: false-alarm probability of the innovation gate per block.
         max_rejects: after this many consecutive rejections a block is let through.
         init_sd_q: initial angle SD [rad] (after the static initial fit).
@@ -66,15 +68,12 @@ class EkfConfig:
     sta_tau_s: float = 0.1
     prior_sd_frac: float = 1.0
     prior_window_s: float = 1.0
+    prior_every: int = 10
     gate_prob: float = 1e-4
     max_rejects: int = 10
     init_sd_q: float = float(np.deg2rad(10.0))
     init_sd_v: float = 0.5
     init_sd_a: float = 5.0
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 class FilterModel:
@@ -109,7 +108,10 @@ class FilterModel:
         self.H0[12 + np.arange(nq), np.arange(nq)] = 1.0
         half = (arm.upper - arm.lower) / 2
         self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
-        prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / dt)
+        if cfg.prior_every < 1:
+            raise OlearmError(f"prior_every must be >= 1, got {cfg.prior_every}")
+        self.prior_every = int(cfg.prior_every)
+        prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / (dt * cfg.prior_every))
         self.R = np.concatenate(
             [
                 np.broadcast_to(np.asarray(cfg.ole_sd_rad, float) ** 2, (3,)),
@@ -132,24 +134,10 @@ class FilterModel:
     def measure(self, x: np.ndarray, hx: np.ndarray, H: np.ndarray) -> None:
         """Fill hx (m,) and the accelerometer rows of H (m, nx) at state x (analytic)."""
         nq = self.nq
-        q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq]
-        f, Hf = self.sm.specific_force_jacobian(q, v, a)
+        q = x[:nq]
         hx[:3] = q[self.ole_idx]
         hx[12:] = q
-        d = x[3 * nq :]
-        for k in range(3):
-            r = slice(3 * k, 3 * k + 3)
-            fk, dk = f[r], d[r]
-            rows = slice(3 + 3 * k, 6 + 3 * k)
-            hx[rows] = fk - np.array(
-                [
-                    dk[1] * fk[2] - dk[2] * fk[1],
-                    dk[2] * fk[0] - dk[0] * fk[2],
-                    dk[0] * fk[1] - dk[1] * fk[0],
-                ]
-            )
-            H[rows, : 3 * nq] = Hf[r] - _skew(dk) @ Hf[r]
-            H[rows, 3 * nq + 3 * k : 3 * nq + 3 * k + 3] = _skew(fk)
+        self.sm.measure_into(q, x[nq : 2 * nq], x[2 * nq : 3 * nq], x[3 * nq :], hx[3:12], H[3:12])
 
     def h(self, x: np.ndarray) -> np.ndarray:
         """The stacked measurement at x (one kinematics pass, no Jacobian)."""
@@ -171,10 +159,21 @@ class FilterModel:
 
 
 class Layout:
-    """Row selection for one pattern of available measurements (cached per pattern)."""
+    """Row selection for one pattern of available measurements (cached per pattern).
 
-    def __init__(self, mask: np.ndarray, nq: int) -> None:
-        avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.ones(nq, bool)])
+    Attributes:
+        idx: rows of the stacked z in use.
+        n_meas: how many of them are sensor rows (they come first).
+        with_prior: whether the prior rows are included.
+        scalar_blocks, triple_blocks: block numbers present (0-2 OLE, 3-5 modules).
+        scalar_rows, triple_rows: their rows within idx.
+        block_ids: present block numbers, scalar blocks first.
+        s_thr, t_thr: gate thresholds of the present blocks.
+    """
+
+    def __init__(self, mask: np.ndarray, nq: int, with_prior: bool, block_thr: np.ndarray) -> None:
+        avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.full(nq, with_prior)])
+        self.with_prior = with_prior
         self.idx = np.flatnonzero(avail)
         self.n_meas = int(np.count_nonzero(avail[:12]))
         remap = np.full(avail.size, -1)
@@ -186,3 +185,5 @@ class Layout:
             [remap[3 + 3 * (b - 3) + np.arange(3)] for b in self.triple_blocks], dtype=np.int64
         ).reshape(-1, 3)
         self.block_ids = np.concatenate([self.scalar_blocks, self.triple_blocks])
+        self.s_thr = block_thr[self.scalar_blocks]
+        self.t_thr = block_thr[self.triple_blocks]

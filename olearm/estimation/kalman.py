@@ -174,9 +174,19 @@ class GatedEKF(ExtendedKalmanFilter):
         P = self.P
         PHT = P @ H.T
         S = H @ PHT
-        S[np.diag_indices_from(S)] += R_diag
+        S.flat[:: S.shape[0] + 1] += R_diag
         y = z - hx
-        keep, rejected = gate(y, S, scalar_rows, scalar_thr, triple_rows, triple_thr)
+        sol = np.linalg.solve(S, np.column_stack([PHT.T, y]))
+        total = float(y @ sol[:, -1])
+        thr_min = min(
+            float(scalar_thr.min()) if scalar_thr.size else np.inf,
+            float(triple_thr.min()) if triple_thr.size else np.inf,
+        )
+        rejected: list[int] = []
+        if total > thr_min:
+            # a block's Mahalanobis distance never exceeds that of the whole vector, so
+            # only then can a block fail its gate
+            keep, rejected = gate(y, S, scalar_rows, scalar_thr, triple_rows, triple_thr)
         if rejected:
             used = np.flatnonzero(keep)
             if used.size == 0:
@@ -187,14 +197,15 @@ class GatedEKF(ExtendedKalmanFilter):
             H = H[used]
             yu = y[used]
             Ru = R_diag[used]
+            sol = np.linalg.solve(S, np.column_stack([PHT.T, yu]))
+            total = float(yu @ sol[:, -1])
         else:
             used = np.arange(z.size)
             yu, Ru = y, R_diag
-        sol = np.linalg.solve(S, np.column_stack([PHT.T, yu]))
         K = sol[:, :-1].T
         m = used.size if nis_rows is None else int(np.count_nonzero(used < nis_rows))
         if m == used.size:
-            nis = float(yu @ sol[:, -1])
+            nis = total
         elif m == 0:
             nis = 0.0
         else:

@@ -44,6 +44,34 @@ def _skew(g: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -g2, g1], [g2, 0.0, -g0], [-g1, g0, 0.0]])
 
 
+_PAIR_SRC = np.array([0, 2, 1, 0, 5, 4, 2, 0, 0, 5, 0, 3, 1, 0, 0, 4, 3, 0])
+_PAIR_SIGN = np.array([0, -1, 1, 0, 1, -1, 1, 0, -1, -1, 0, 1, -1, 1, 0, 1, -1, 0], float)
+_SKEW_SRC = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SIGN = np.array([0, -1, 1, 1, 0, -1, -1, 1, 0], float)
+
+
+def _batched_skew_pair(vel: np.ndarray) -> np.ndarray:
+    """(n, 6) spatial velocities [v, w] -> (n, 3, 6) matrices [ [w]x, -[v]x ]."""
+    vw = np.concatenate([vel[:, 3:], vel[:, :3]], axis=1)
+    return (vw[:, _PAIR_SRC] * _PAIR_SIGN).reshape(-1, 3, 6)
+
+
+def _batched_skew(w: np.ndarray) -> np.ndarray:
+    """(n, 3) vectors -> (n, 3, 3) cross-product matrices."""
+    return (w[:, _SKEW_SRC] * _SKEW_SIGN).reshape(-1, 3, 3)
+
+
+_BLOCK_INDEX: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _delta_block_index(nf: int, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    key = (nf, offset)
+    if key not in _BLOCK_INDEX:
+        k, i, j = np.meshgrid(np.arange(nf), np.arange(3), np.arange(3), indexing="ij")
+        _BLOCK_INDEX[key] = ((3 * k + i).ravel(), (offset + 3 * k + j).ravel())
+    return _BLOCK_INDEX[key]
+
+
 class SensorModel:
     """Specific force of the three modules and its Jacobian w.r.t. (q, v, a).
 
@@ -99,6 +127,57 @@ class SensorModel:
             H[r, nq : 2 * nq] = a_dv[:3] + A @ a_da
             H[r, 2 * nq :] = a_da[:3]
         return f, H
+
+    def measure_into(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        delta: np.ndarray,
+        h_out: np.ndarray,
+        H_out: np.ndarray,
+    ) -> None:
+        """Module readings with soft-tissue rotations, and their Jacobian, in place.
+
+        Module k reads ``h_k = f_k - δ_k × f_k`` (``exp(-[δ_k]) f_k`` to first order).
+        The same algebra as :meth:`specific_force_jacobian`, batched over the frames.
+
+        Args:
+            q: joint angles [rad] (nq,).
+            v: joint rates [rad/s] (nq,).
+            a: joint accelerations [rad/s²] (nq,).
+            delta: module rotations δ [rad], (3 * len(frames),).
+            h_out: receives the readings [m/s²], (3 * len(frames),).
+            H_out: receives dh/d[q, v, a, δ], (3 * len(frames), 3 nq + 3 * len(frames)).
+        """
+        model, data, nq = self.model, self.data, self.nq
+        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+        nf = len(self.frame_ids)
+        derivs = [
+            pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL) for fid in self.frame_ids
+        ]
+        D4 = np.array(derivs)  # (nf, 4, 6, nq): v_dq, a_dq, a_dv, a_da
+        Rz = np.array(
+            [pin.updateFramePlacement(model, data, fid).rotation[2] for fid in self.frame_ids]
+        )
+        acc = np.array(
+            [pin.getFrameAcceleration(model, data, fid, _LOCAL).linear for fid in self.frame_ids]
+        )
+        J = D4[:, 3]
+        vel = J @ v
+        vl = vel[:, :3]
+        A = _batched_skew_pair(vel)
+        g_s = Rz * GRAVITY_WORLD[2]
+        f = acc + (A[:, :, :3] @ vl[:, :, None])[:, :, 0] - g_s
+        Hk = np.empty((nf, 3, 3 * nq))
+        Hk[:, :, :nq] = D4[:, 1, :3] + A @ D4[:, 0] - _batched_skew(g_s) @ J[:, 3:]
+        Hk[:, :, nq : 2 * nq] = D4[:, 2, :3] + A @ J
+        Hk[:, :, 2 * nq :] = J[:, :3]
+        Dm = _batched_skew(delta.reshape(nf, 3))
+        h_out[:] = (f - (Dm @ f[:, :, None])[:, :, 0]).ravel()
+        H_out[:, : 3 * nq] = (Hk - Dm @ Hk).reshape(3 * nf, 3 * nq)
+        rows, cols = _delta_block_index(nf, 3 * nq)
+        H_out[rows, cols] = _batched_skew(f).ravel()
 
     def specific_force_jacobian_fd(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray, eps: float = 1e-6
