@@ -22,7 +22,7 @@ from olearm.estimation.filter_model import EkfConfig, FilterModel, Layout
 from olearm.estimation.kalman import GatedEKF, GateResult, gate
 from olearm.model import ArmModel
 
-__all__ = ["EkfConfig", "FilterRun", "run_ekf"]
+__all__ = ["EkfConfig", "EkfTracker", "FilterRun", "StepResult", "measurement_masks", "run_ekf"]
 
 
 @dataclass
@@ -123,6 +123,162 @@ def _naive_update(
     return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y)
 
 
+@dataclass
+class StepResult:
+    """One EKF step.
+
+    Attributes:
+        x: posterior state (nx,) (a view: copy it to keep it).
+        innovation: innovation of the stacked rows used (len(layout.idx),).
+        rows: which of the 12 sensor rows the innovation's first entries are.
+        nis: NIS over the sensor rows used (NaN if none).
+        dof: sensor rows used.
+        rejected: rejected blocks (6,): 3 OLE then 3 modules.
+    """
+
+    x: np.ndarray
+    innovation: np.ndarray
+    rows: np.ndarray
+    nis: float
+    dof: int
+    rejected: np.ndarray
+
+
+class EkfTracker:
+    """The EKF, one polling cycle at a time (what :func:`run_ekf` and live tracking use).
+
+    Args:
+        arm: the default human arm model.
+        cfg: tuning.
+        dt: polling period [s].
+        naive: finite-difference Jacobians and filterpy's stock update (reference).
+    """
+
+    def __init__(
+        self, arm: ArmModel, cfg: EkfConfig | None, dt: float, *, naive: bool = False
+    ) -> None:
+        if not arm.is_arm:
+            raise OlearmError("the EKF needs the human arm model with its three sensor frames")
+        if not np.isfinite(dt) or dt <= 0:
+            raise OlearmError(f"time step must be > 0 s, got {dt}")
+        self.arm = arm
+        self.cfg = cfg or EkfConfig()
+        self.fm = FilterModel(arm, self.cfg, dt)
+        self.kf = GatedEKF(dim_x=self.fm.nx, dim_z=self.fm.H0.shape[0])
+        self.kf.F, self.kf.Q = self.fm.F, self.fm.Q
+        self.naive = naive
+        self.started = False
+        self.steps = 0
+        self._z = np.empty(self.fm.H0.shape[0])
+        self._z[12:] = self.fm.prior_mean
+        self._hx = np.empty_like(self._z)
+        self._H = self.fm.H0.copy()
+        self._layouts: dict[bytes, Layout] = {}
+        self._streak = np.zeros(6, np.int64)
+        self._streaking = False
+
+    @property
+    def x(self) -> np.ndarray:
+        """Current state estimate (nx,)."""
+        return self.kf.x[:, 0]
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current state covariance (nx, nx)."""
+        return self.kf.P
+
+    def start(self, ole: np.ndarray, f: np.ndarray) -> None:
+        """Initialise from a first sample by a static fit.
+
+        Args:
+            ole: OLE angles [rad] (3,), NaN where absent.
+            f: specific forces [m/s²] (3, 3), NaN where absent.
+        """
+        q0 = _initial_q(self.fm, np.asarray(ole, float), np.asarray(f, float), self.arm)
+        self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - self.arm.nq)])[:, None]
+        self.kf.P = np.diag(self.fm.P0_diag)
+        self.started = True
+        self.steps = 0
+
+    def predict(self) -> None:
+        """Propagate the state one polling period."""
+        self.kf.predict()
+
+    def update(self, ole: np.ndarray, f9: np.ndarray, mask: np.ndarray) -> StepResult:
+        """Update with one cycle's measurements.
+
+        Args:
+            ole: OLE angles [rad] (3,).
+            f9: specific forces [m/s²] (9,), modules in SENSOR_FRAMES order.
+            mask: usable blocks (6,) bool: 3 OLE then 3 modules.
+
+        Returns:
+            The step's result; the state is clamped into the joint limits.
+        """
+        if not self.started:
+            raise OlearmError("EkfTracker.update before start()")
+        fm, kf, cfg, nq = self.fm, self.kf, self.cfg, self.arm.nq
+        with_prior = self.steps % fm.prior_every == 0
+        self.steps += 1
+        key = mask.tobytes() + (b"p" if with_prior else b"")
+        lay = self._layouts.get(key)
+        if lay is None:
+            lay = self._layouts[key] = Layout(mask, nq, with_prior, fm.block_thr)
+        z = self._z
+        z[:3] = ole
+        z[3:12] = f9
+        s_thr, t_thr = lay.s_thr, lay.t_thr
+        streak = self._streak
+        if self._streaking:
+            open_gate = streak < cfg.max_rejects
+            s_thr = np.where(open_gate[lay.scalar_blocks], s_thr, np.inf)
+            t_thr = np.where(open_gate[lay.triple_blocks], t_thr, np.inf)
+        idx = lay.idx
+        if self.naive:
+            res = _naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
+        else:
+            fm.measure(kf.x[:, 0], self._hx, self._H)
+            res = kf.update_gated(
+                z[idx],
+                self._hx[idx],
+                self._H[idx],
+                fm.R[idx],
+                lay.scalar_rows,
+                s_thr,
+                lay.triple_rows,
+                t_thr,
+                nis_rows=lay.n_meas if lay.with_prior else None,
+            )
+        rej = np.zeros(6, bool)
+        if res.rejected_blocks or self._streaking:
+            if res.rejected_blocks:
+                rej[lay.block_ids[list(res.rejected_blocks)]] = True
+            seen = np.zeros(6, bool)
+            seen[lay.block_ids] = True
+            streak[rej] += 1
+            streak[seen & ~rej] = 0
+            self._streaking = bool(streak.any())
+        xs = kf.x[:, 0]
+        qs = xs[:nq]
+        lower, upper = self.arm.lower, self.arm.upper
+        if ((qs - lower) * (qs - upper) > 0).any():
+            lo_hit, hi_hit = qs < lower, qs > upper
+            qs[lo_hit], qs[hi_hit] = lower[lo_hit], upper[hi_hit]
+            vs = xs[nq : 2 * nq]
+            vs[lo_hit & (vs < 0)] = 0.0
+            vs[hi_hit & (vs > 0)] = 0.0
+        nis = res.nis if res.dof else float("nan")
+        return StepResult(xs, res.innovation, idx[: lay.n_meas], nis, res.dof, rej)
+
+
+def measurement_masks(meas: Measurements) -> np.ndarray:
+    """Usable blocks per step (n, 6): OLE present and finite; module present, finite and
+    not saturated."""
+    ole_ok = np.isfinite(meas.ole_angle) & meas.present
+    acc_ok = np.all(np.isfinite(meas.f_sensor), axis=2) & meas.present & ~meas.accel_saturated
+    return np.concatenate([ole_ok, acc_ok], axis=1)
+
+
 def run_ekf(
     meas: Measurements,
     arm: ArmModel,
@@ -148,116 +304,53 @@ def run_ekf(
     Returns:
         The per-step results.
     """
-    cfg = cfg or EkfConfig()
-    if not arm.is_arm:
-        raise OlearmError("the EKF needs the human arm model with its three sensor frames")
     t = np.asarray(meas.t, float)
-    n, nq = t.size, arm.nq
+    n = t.size
     if n < 2:
         raise OlearmError("need at least two samples to track")
     dts = np.diff(t)
     dt = float(np.median(dts))
     if dt <= 0 or np.any(np.abs(dts - dt) > 1e-6 * dt + 1e-9):
         raise OlearmError("measurements must be on a uniform time grid (use Recording.aligned)")
-    fm = FilterModel(arm, cfg, dt)
-    nx = fm.nx
-    kf = GatedEKF(dim_x=nx, dim_z=fm.H0.shape[0])
-    kf.F, kf.Q = fm.F, fm.Q
+    tracker = EkfTracker(arm, cfg, dt, naive=naive)
+    nx = tracker.fm.nx
     present_any = meas.present.any(axis=1)
     first = int(np.argmax(present_any)) if present_any.any() else 0
-    q0 = _initial_q(fm, meas.ole_angle[first], meas.f_sensor[first], arm)
-    kf.x = np.concatenate([q0, np.zeros(nx - nq)])[:, None]
-    kf.P = np.diag(fm.P0_diag)
-
+    tracker.start(meas.ole_angle[first], meas.f_sensor[first])
     X = np.empty((n, nx))
     SD = np.empty((n, nx))
     innov = np.full((n, 12), np.nan)
     nis = np.full(n, np.nan)
     dof = np.zeros(n, np.int64)
     rejected = np.zeros((n, 6), bool)
-    streak = np.zeros(6, np.int64)
     if keep_covariances:
         Xp = np.empty((n, nx))
         Pp = np.empty((n, nx, nx))
         Pu = np.empty((n, nx, nx))
-    z = np.empty(fm.H0.shape[0])
-    z[12:] = fm.prior_mean
-    hx = np.empty_like(z)
-    H = fm.H0.copy()
-    lower, upper = arm.lower, arm.upper
-    ole_ok_all = np.isfinite(meas.ole_angle) & meas.present
-    acc_ok_all = np.all(np.isfinite(meas.f_sensor), axis=2) & meas.present & ~meas.accel_saturated
+    masks = measurement_masks(meas)
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
-    masks = np.concatenate([ole_ok_all, acc_ok_all], axis=1)
-    layouts: dict[bytes, Layout] = {}
-    streaking = False
     ole_z = meas.ole_angle
     f_z = meas.f_sensor.reshape(n, 9)
-
+    kf = tracker.kf
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
         if i > first:
-            kf.predict()
+            tracker.predict()
         if keep_covariances:
             Xp[i] = kf.x[:, 0]
             Pp[i] = kf.P
-        with_prior = (i - first) % fm.prior_every == 0
-        key = masks[i].tobytes() + (b"p" if with_prior else b"")
-        lay = layouts.get(key)
-        if lay is None:
-            lay = layouts[key] = Layout(masks[i], nq, with_prior, fm.block_thr)
-        z[:3] = ole_z[i]
-        z[3:12] = f_z[i]
-        s_thr, t_thr = lay.s_thr, lay.t_thr
-        if streaking:
-            open_gate = streak < cfg.max_rejects
-            s_thr = np.where(open_gate[lay.scalar_blocks], s_thr, np.inf)
-            t_thr = np.where(open_gate[lay.triple_blocks], t_thr, np.inf)
-        idx = lay.idx
-        if naive:
-            res = _naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
-        else:
-            fm.measure(kf.x[:, 0], hx, H)
-            res = kf.update_gated(
-                z[idx],
-                hx[idx],
-                H[idx],
-                fm.R[idx],
-                lay.scalar_rows,
-                s_thr,
-                lay.triple_rows,
-                t_thr,
-                nis_rows=lay.n_meas if lay.with_prior else None,
-            )
-        if res.rejected_blocks or streaking:
-            rej = np.zeros(6, bool)
-            if res.rejected_blocks:
-                rej[lay.block_ids[list(res.rejected_blocks)]] = True
-            seen = np.zeros(6, bool)
-            seen[lay.block_ids] = True
-            streak[rej] += 1
-            streak[seen & ~rej] = 0
-            rejected[i] = rej
-            streaking = bool(streak.any())
-        innov[i, idx[: lay.n_meas]] = res.innovation[: lay.n_meas]
+        res = tracker.update(ole_z[i], f_z[i], masks[i])
+        rejected[i] = res.rejected
+        innov[i, res.rows] = res.innovation[: res.rows.size]
         dof[i] = res.dof
-        if res.dof:
-            nis[i] = res.nis
-        xs = kf.x[:, 0]
-        qs = xs[:nq]
-        if ((qs - lower) * (qs - upper) > 0).any():
-            lo_hit, hi_hit = qs < lower, qs > upper
-            qs[lo_hit], qs[hi_hit] = lower[lo_hit], upper[hi_hit]
-            vs = xs[nq : 2 * nq]
-            vs[lo_hit & (vs < 0)] = 0.0
-            vs[hi_hit & (vs > 0)] = 0.0
-        X[i] = xs
+        nis[i] = res.nis
+        X[i] = res.x
         SD[i] = np.sqrt(np.diagonal(kf.P))
         if keep_covariances:
             Pu[i] = kf.P
         if on_step is not None:
-            on_step(i, xs)
+            on_step(i, res.x)
     run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped)
     if keep_covariances:
-        run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, fm.F
+        run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F
     run.info = {"dt": dt, "first_step": float(first)}
     return run

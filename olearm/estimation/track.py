@@ -9,8 +9,8 @@ import numpy as np
 from olearm.calibration import Measurements, SubjectCalibration
 from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.ekf import FilterRun, run_ekf
-from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.estimate import Estimate
+from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.smoother import rts_smooth
 from olearm.model import ArmModel
 from olearm.recording import Recording
