@@ -162,3 +162,17 @@ def test_fuzzed_rows_never_crash_and_never_pass_silently(tmp_path: Path, cells: 
     assert typ == "D" and s.location == loc
     assert (s.encoder[0], *s.accel[0]) == (int(enc), int(x), int(y), int(z))
     assert s.t[0] == float(t)
+
+
+def test_jittered_replies_keep_their_cycles() -> None:
+    """Receipt jitter of a few ms must not merge or drop replies when binning."""
+    rng = np.random.default_rng(7)
+    m = 400
+    base = np.arange(m) * 0.01
+    t = base[:, None] + np.array([0.001, 0.003, 0.005]) + rng.uniform(-0.003, 0.003, (m, 3))
+    enc = np.tile(np.arange(m)[:, None], (1, 3))
+    acc = np.zeros((m, 3, 3))
+    rec = Recording.from_arrays(t, enc, acc)
+    al = rec.aligned()
+    assert al.present.all() and al.duplicates == 0
+    np.testing.assert_array_equal(al.encoder[:, 0], np.arange(m))

@@ -1,0 +1,316 @@
+"""Live tracking: replies from the sensor network, step by step into the same EKF.
+
+Replies arrive one node at a time. :class:`LiveTracker` bins them into polling cycles
+(by the request's sequence number from the wire, or else by the host time nearest
+``t0 + k / rate``); a cycle is processed as soon as all three nodes have answered in it,
+or when replies ``max_wait_cycles`` newer show that the missing ones are not coming. Empty cycles
+are predicted through.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from olearm.arm_urdf import OLE_JOINTS, SENSOR_FRAMES
+from olearm.calibration import SubjectCalibration
+from olearm.errors import OlearmError
+from olearm.estimation.ekf import EkfTracker
+from olearm.estimation.filter_model import EkfConfig
+from olearm.model import ArmModel
+from olearm.recording import LOCATIONS, DeviceConstants
+
+__all__ = ["AnglesWriter", "LiveEstimate", "LiveTracker"]
+
+
+@dataclass(frozen=True)
+class LiveEstimate:
+    """The joint state after one polling cycle.
+
+    Attributes:
+        t: cycle time [s] (host clock).
+        q: joint angles [rad] (nq,).
+        q_sd: their SDs [rad] (nq,).
+        nodes: how many nodes answered in the cycle.
+        latency_s: host time from the cycle's last reply to this estimate [s].
+    """
+
+    t: float
+    q: np.ndarray
+    q_sd: np.ndarray
+    nodes: int
+    latency_s: float
+
+
+class LiveTracker:
+    """Turns a stream of (host time, reply) into joint estimates, one cycle at a time.
+
+    Args:
+        calibration: the subject's calibration.
+        rate_hz: polling rate per node [Hz].
+        arm: arm model; the calibration's default arm if None.
+        config: EKF tuning.
+        device: device constants.
+        clock: the host clock the reply times are on [s]; used to measure each
+            estimate's latency (NaN without it).
+        max_wait_cycles: an incomplete cycle is processed once replies this many cycles
+            newer have arrived (complete cycles go at once).
+    """
+
+    def __init__(
+        self,
+        calibration: SubjectCalibration,
+        rate_hz: float = 100.0,
+        *,
+        arm: ArmModel | None = None,
+        config: EkfConfig | None = None,
+        device: DeviceConstants | None = None,
+        clock: Callable[[], float] | None = None,
+        max_wait_cycles: int = 10,
+    ) -> None:
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise OlearmError(f"rate_hz must be > 0, got {rate_hz}")
+        self.cal = calibration
+        self.arm = arm or ArmModel.default(calibration.side, lengths=calibration.lengths)
+        self.dt = 1.0 / rate_hz
+        self.tracker = EkfTracker(self.arm, config, self.dt)
+        self.device = device or DeviceConstants()
+        self.clock = clock
+        self.max_wait_cycles = int(max_wait_cycles)
+        self._t0: float | None = None
+        self._cycle = -1
+        self._last_done = -1
+        self._pending: dict[int, dict[int, tuple[float, int, tuple[int, int, int]]]] = {}
+        self._seq0 = 0
+        self.replies = 0
+        self.cycles = 0
+        self.late_dropped = 0
+
+    def feed(
+        self, t: float, node: int, encoder: int, xyz: tuple[int, int, int], seq: int | None = None
+    ) -> list[LiveEstimate]:
+        """Add one reply; return the cycles it completes.
+
+        Args:
+            t: host receipt time [s].
+            node: node id 1-3.
+            encoder: OLE counts.
+            xyz: accelerometer counts.
+            seq: the request's sequence number (the wire's, 16 bits): when given, it
+                names the polling cycle exactly; otherwise the cycle is taken from t.
+
+        Returns:
+            Finished cycles' estimates (usually zero or one).
+        """
+        if node not in (1, 2, 3):
+            raise OlearmError(f"unknown node {node}")
+        self.replies += 1
+        if self._t0 is None:
+            self._t0 = t
+        if seq is None:
+            k = int(np.floor((t - self._t0) / self.dt + 0.5))
+        else:
+            ref = max(self._cycle, 0)
+            k = ref + ((seq - ref + 32768) % 65536) - 32768
+            if self._cycle < 0:
+                self._seq0 = k
+            k -= self._seq0
+        out: list[LiveEstimate] = []
+        if k <= self._last_done:
+            self.late_dropped += 1
+            return out
+        self._cycle = max(self._cycle, k)
+        self._pending.setdefault(k, {})[node] = (t, encoder, xyz)
+        while self._pending:
+            first = min(self._pending)
+            if len(self._pending[first]) == 3 or self._cycle - first >= self.max_wait_cycles:
+                out.append(self._finish(first))
+            else:
+                break
+        return out
+
+    def flush(self) -> list[LiveEstimate]:
+        """Process the cycles still waiting for replies."""
+        return [self._finish(k) for k in sorted(self._pending)]
+
+    def _finish(self, k: int) -> LiveEstimate:
+        replies = self._pending.pop(k)
+        ole = np.full(3, np.nan)
+        f = np.full((3, 3), np.nan)
+        mask = np.zeros(6, bool)
+        spec = self.device.accel
+        for node, (_t, enc, xyz) in replies.items():
+            j = node - 1
+            ole[j] = float(self.cal.ole[OLE_JOINTS[j]].counts_to_angle(enc, warn=False))
+            counts = np.asarray(xyz, float)
+            f[j] = self.cal.accel[SENSOR_FRAMES[j]].counts_to_model_frame(counts, spec.counts_per_g)
+            mask[j] = np.isfinite(ole[j])
+            mask[3 + j] = not bool(np.any(spec.saturated(np.asarray(xyz))))
+        tr = self.tracker
+        if not tr.started:
+            tr.start(ole, f)
+        else:
+            for _ in range(k - self._last_done):
+                tr.predict()
+        res = tr.update(ole, f.ravel(), mask)
+        nq = self.arm.nq
+        last_t = max(v[0] for v in replies.values())
+        t0 = self._t0 if self._t0 is not None else 0.0
+        self._last_done = k
+        self.cycles += 1
+        return LiveEstimate(
+            t=t0 + k * self.dt,
+            q=res.x[:nq].copy(),
+            q_sd=np.sqrt(np.diagonal(tr.P)[:nq]),
+            nodes=len(replies),
+            latency_s=self.clock() - last_t if self.clock is not None else float("nan"),
+        )
+
+    def feed_rows(
+        self, rows: Iterable[tuple[float, str, int, int, int, int, int]]
+    ) -> list[LiveEstimate]:
+        """Feed recording-style rows (t, location, node, encoder, x, y, z)."""
+        out: list[LiveEstimate] = []
+        for t, loc, node, enc, x, y, z in rows:
+            if LOCATIONS.get(loc) != node:
+                raise OlearmError(f"location {loc!r} does not belong to node {node}")
+            out.extend(self.feed(t, node, enc, (x, y, z)))
+        return out
+
+
+class AnglesWriter:
+    """Appends live estimates to a CSV (``t,<joint>_deg...,<joint>_sd_deg...``), flushed
+    per row so a crash loses nothing already estimated."""
+
+    def __init__(self, path: str | Path, joint_names: tuple[str, ...]) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise OlearmError(f"{self.path} exists; refusing to overwrite live output")
+        self._fh = open(self.path, "w", buffering=1, encoding="utf-8")
+        cols = [f"{j}_deg" for j in joint_names] + [f"{j}_sd_deg" for j in joint_names]
+        self._fh.write(",".join(["t", *cols]) + "\n")
+
+    def write(self, est: LiveEstimate) -> None:
+        """Append one estimate."""
+        buf = io.StringIO()
+        vals = np.concatenate([[est.t], np.rad2deg(est.q), np.rad2deg(est.q_sd)])
+        buf.write(",".join(f"{v:.6f}" for v in vals) + "\n")
+        self._fh.write(buf.getvalue())
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+
+def run_live(
+    *,
+    calibration: SubjectCalibration,
+    port: str | None = None,
+    simulate: bool = False,
+    rate_hz: float = 100.0,
+    duration_s: float | None = None,
+    recording_path: str | Path | None = None,
+    angles_path: str | Path | None = None,
+    on_estimate: Callable[[LiveEstimate], None] | None = None,
+    sim_counts: dict[int, np.ndarray] | None = None,
+    stop: object | None = None,
+) -> dict[str, object]:
+    """Poll the network, track every cycle, write the recording and the angles as they come.
+
+    Args:
+        calibration: the subject's calibration.
+        port: serial port of the RF station (e.g. /dev/ttyUSB0), unless ``simulate``.
+        simulate: run against the simulated network (nodes, CAN bus, concentrator, pty).
+        rate_hz: polling rate per node [Hz].
+        duration_s: stop after this long (None: until stopped or the link is lost).
+        recording_path: append every reply here (crash-safe), with its JSON sidecar.
+        angles_path: append every estimate here.
+        on_estimate: called with each estimate (e.g. a live viewer).
+        sim_counts: counts per node (N, 4) for the simulated nodes to play.
+        stop: a threading.Event that ends the run.
+
+    Returns:
+        Summary: cycles, replies, latency percentiles [ms] (host receipt -> estimate, and
+        node sample -> estimate when simulated), the client's link statistics.
+    """
+    from olearm.network import NetworkClient, RecordingWriter, SimulatedNetwork, array_source
+    from olearm.recording import RecordingMeta, atomic_write_text
+
+    if not simulate and not port:
+        raise OlearmError("give a serial port, or simulate=True")
+    net = None
+    writer = None
+    angles = None
+    lat_host: list[float] = []
+    lat_node: list[float] = []
+    try:
+        if simulate:
+            source = array_source(sim_counts, rate_hz, repeat=True) if sim_counts else None
+            net = SimulatedNetwork(source)
+            port = net.path
+        if recording_path is not None:
+            Path(recording_path).parent.mkdir(parents=True, exist_ok=True)
+            writer = RecordingWriter(recording_path)
+            meta = RecordingMeta(
+                rate_hz=rate_hz, side=calibration.side, notes={"source": str(port)}
+            )
+            atomic_write_text(Path(recording_path).with_suffix(".json"), meta.to_json())
+        client = NetworkClient(str(port), rate_hz=rate_hz, recording=writer)
+        with client:
+            t0 = client.start_monotonic or time.monotonic()
+            live = LiveTracker(calibration, rate_hz, clock=lambda: time.monotonic() - t0)
+            if angles_path is not None:
+                angles = AnglesWriter(angles_path, live.arm.joint_names)
+            cycle_seqs: list[tuple[int, int]] = []
+            for sample in client.samples(duration_s=duration_s, stop=stop):  # type: ignore[arg-type]
+                r = sample.reply
+                ests = live.feed(sample.t, r.node, r.encoder, (r.x, r.y, r.z), seq=r.seq)
+                if net is not None and ests:
+                    done = time.monotonic()
+                    for node, seq in cycle_seqs:
+                        entry = net.sample_log.get(node, seq)
+                        if entry is not None:
+                            lat_node.append(done - entry[0])
+                    cycle_seqs = []
+                if net is not None:
+                    cycle_seqs.append((r.node, r.seq))
+                for est in ests:
+                    lat_host.append(est.latency_s)
+                    if angles is not None:
+                        angles.write(est)
+                    if on_estimate is not None:
+                        on_estimate(est)
+            for est in live.flush():
+                if angles is not None:
+                    angles.write(est)
+            stats = client.stats().as_dict()
+    finally:
+        if angles is not None:
+            angles.close()
+        if writer is not None:
+            writer.close()
+        if net is not None:
+            net.close()
+
+    def pct(v: list[float]) -> dict[str, float]:
+        if not v:
+            return {}
+        a = np.asarray(v) * 1e3
+        return {p: float(np.percentile(a, int(p[1:]))) for p in ("p50", "p95", "p99")} | {
+            "max": float(a.max())
+        }
+
+    return {
+        "cycles": live.cycles,
+        "replies": live.replies,
+        "late_dropped": live.late_dropped,
+        "latency_ms_receipt_to_estimate": pct(lat_host),
+        "latency_ms_node_sample_to_estimate": pct(lat_node),
+        "link": stats,
+    }

@@ -1,0 +1,86 @@
+"""Live tracking: the same EKF step by step, through the simulated network and a real pty."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from olearm import OlearmError
+from olearm.estimation.ekf import run_ekf
+from olearm.live import LiveTracker, run_live
+from olearm.model import ArmModel
+from olearm.recording import read_recording
+from olearm.simulate import simulate_trajectory
+from olearm.trajectory import paper_protocol
+
+
+@pytest.fixture(scope="module")
+def sim():  # type: ignore[no-untyped-def]
+    return simulate_trajectory(paper_protocol(0, 0), seed=31)
+
+
+def test_live_tracker_equals_offline_filter(sim) -> None:  # type: ignore[no-untyped-def]
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    live = LiveTracker(cal, sim.recording.meta.rate_hz, arm=arm)
+    rows = [(r[0], r[2], r[3], r[4], r[5], r[6], r[7]) for r in sim.recording.rows()]
+    ests = live.feed_rows(rows) + live.flush()
+    offline = run_ekf(cal.apply(sim.recording), arm)
+    assert len(ests) == offline.t.size
+    q_live = np.array([e.q for e in ests])
+    np.testing.assert_allclose(q_live, offline.x[:, :7], atol=1e-9)
+    assert live.late_dropped == 0
+
+
+def test_run_live_through_a_pty(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    al = sim.recording.aligned()
+    counts = {
+        n: np.column_stack([np.nan_to_num(al.encoder[:, n - 1]), np.nan_to_num(al.accel[:, n - 1])])
+        for n in (1, 2, 3)
+    }
+    rec_path = tmp_path / "live" / "rec.csv"
+    ang_path = tmp_path / "live" / "angles.csv"
+    seen = []
+    res = run_live(
+        calibration=sim.truth.calibration,
+        simulate=True,
+        duration_s=1.5,
+        recording_path=rec_path,
+        angles_path=ang_path,
+        on_estimate=seen.append,
+        sim_counts=counts,
+    )
+    cycles = res["cycles"]
+    assert isinstance(cycles, int) and cycles >= 140
+    assert res["replies"] == 3 * cycles  # nothing lost at 0 % injected loss
+    assert res["late_dropped"] == 0
+    assert len(seen) == cycles
+    rec = read_recording(rec_path)
+    assert len(rec) == res["replies"]
+    lines = ang_path.read_text().splitlines()
+    assert len(lines) == cycles + 1 and lines[0].startswith("t,shoulder_plane_deg")
+    lat = res["latency_ms_node_sample_to_estimate"]
+    assert isinstance(lat, dict) and lat["p50"] < 20.0
+    q = np.array([e.q for e in seen])
+    sd = np.array([e.q_sd for e in seen])
+    arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
+    assert np.all(np.isfinite(q)) and np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
+    assert np.rad2deg(sd[-1, arm.joint_index("elbow_flexion")]) < 2.0
+    # the recording it wrote is complete and tracks offline (exact equality of live and
+    # offline filtering on the same cycles: the test above)
+    from olearm.estimation import track
+
+    off = track(rec, calibration=sim.truth.calibration)
+    assert abs(off.t.size - cycles) <= 2
+
+
+def test_live_bad_input(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(OlearmError, match="serial port"):
+        run_live(calibration=sim.truth.calibration)
+    live = LiveTracker(sim.truth.calibration)
+    with pytest.raises(OlearmError, match="unknown node"):
+        live.feed(0.0, 4, 0, (0, 0, 0))
+    with pytest.raises(OlearmError, match="rate_hz"):
+        LiveTracker(sim.truth.calibration, rate_hz=0)
