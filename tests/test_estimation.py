@@ -48,6 +48,31 @@ def test_specific_force_jacobian_matches_finite_differences(side: str) -> None:
         np.testing.assert_allclose(H, H_fd, atol=1e-7)
 
 
+def test_compiled_measurement_kernel_equals_numpy_and_finite_differences() -> None:
+    from olearm.estimation.filter_model import FilterModel
+
+    arm = ArmModel.default()
+    fm = FilterModel(arm, EkfConfig(), 0.01)
+    rng = np.random.default_rng(23)
+    for _ in range(5):
+        x = np.concatenate(
+            [
+                rng.uniform(arm.lower, arm.upper),
+                rng.normal(0, 2, 7),
+                rng.normal(0, 10, 7),
+                rng.normal(0, 0.05, 9),
+            ]
+        )
+        h1, H1 = np.empty(9), np.zeros((9, 30))
+        h2, H2 = np.empty(9), np.zeros((9, 30))
+        fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:], h1, H1)
+        fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:], h2, H2)
+        np.testing.assert_allclose(h1, h2, atol=1e-12)
+        np.testing.assert_allclose(H1, H2, atol=1e-12)
+        np.testing.assert_allclose(H1, fm.jacobian_fd(x)[3:12], atol=1e-7)
+        np.testing.assert_allclose(h1, fm.h(x)[3:12], atol=1e-12)
+
+
 def test_gated_update_equals_filterpy_update() -> None:
     rng = np.random.default_rng(22)
     n, m = 21, 19

@@ -123,6 +123,11 @@ def _naive_update(
     return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y)
 
 
+_BITS = 1 << np.arange(6)
+_NO_REJECTS = np.zeros(6, bool)
+_NO_REJECTS.flags.writeable = False
+
+
 @dataclass
 class StepResult:
     """One EKF step.
@@ -173,7 +178,7 @@ class EkfTracker:
         self._z[12:] = self.fm.prior_mean
         self._hx = np.empty_like(self._z)
         self._H = self.fm.H0.copy()
-        self._layouts: dict[bytes, Layout] = {}
+        self._layouts: dict[int, Layout] = {}
         self._streak = np.zeros(6, np.int64)
         self._streaking = False
 
@@ -220,7 +225,7 @@ class EkfTracker:
         fm, kf, cfg, nq = self.fm, self.kf, self.cfg, self.arm.nq
         with_prior = self.steps % fm.prior_every == 0
         self.steps += 1
-        key = mask.tobytes() + (b"p" if with_prior else b"")
+        key = int(mask @ _BITS) + (64 if with_prior else 0)
         lay = self._layouts.get(key)
         if lay is None:
             lay = self._layouts[key] = Layout(mask, nq, with_prior, fm.block_thr)
@@ -248,9 +253,11 @@ class EkfTracker:
                 lay.triple_rows,
                 t_thr,
                 nis_rows=lay.n_meas if lay.with_prior else None,
+                thr_min=None if self._streaking else lay.thr_min,
             )
-        rej = np.zeros(6, bool)
+        rej = _NO_REJECTS
         if res.rejected_blocks or self._streaking:
+            rej = np.zeros(6, bool)
             if res.rejected_blocks:
                 rej[lay.block_ids[list(res.rejected_blocks)]] = True
             seen = np.zeros(6, bool)

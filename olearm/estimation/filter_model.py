@@ -187,3 +187,5 @@ class Layout:
         self.block_ids = np.concatenate([self.scalar_blocks, self.triple_blocks])
         self.s_thr = block_thr[self.scalar_blocks]
         self.t_thr = block_thr[self.triple_blocks]
+        present_thr = np.concatenate([self.s_thr, self.t_thr])
+        self.thr_min = float(present_thr.min()) if present_thr.size else float("inf")

@@ -14,6 +14,8 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.linalg import expm
 
+from olearm.estimation.kernels import joseph_update
+
 __all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate", "singer"]
 
 
@@ -148,6 +150,7 @@ class GatedEKF(ExtendedKalmanFilter):
         triple_rows: np.ndarray,
         triple_thr: np.ndarray,
         nis_rows: int | None = None,
+        thr_min: float | None = None,
     ) -> GateResult:
         """Update with the rows of z whose block passes its Mahalanobis gate.
 
@@ -167,21 +170,19 @@ class GatedEKF(ExtendedKalmanFilter):
             triple_thr: their thresholds (k3,).
             nis_rows: the NIS is computed over the used rows among the first
                 ``nis_rows`` rows of z (all rows if None), e.g. to leave out priors.
+            thr_min: the smallest of the thresholds, if the caller has it at hand.
 
         Returns:
             What was used and rejected, and the NIS.
         """
         P = self.P
-        PHT = P @ H.T
-        S = H @ PHT
-        S.flat[:: S.shape[0] + 1] += R_diag
         y = z - hx
-        sol = np.linalg.solve(S, np.column_stack([PHT.T, y]))
-        total = float(y @ sol[:, -1])
-        thr_min = min(
-            float(scalar_thr.min()) if scalar_thr.size else np.inf,
-            float(triple_thr.min()) if triple_thr.size else np.inf,
-        )
+        dx, P_new, total, S, K = joseph_update(P, np.ascontiguousarray(H), R_diag, y)
+        if thr_min is None:
+            thr_min = min(
+                float(scalar_thr.min()) if scalar_thr.size else np.inf,
+                float(triple_thr.min()) if triple_thr.size else np.inf,
+            )
         rejected: list[int] = []
         if total > thr_min:
             # a block's Mahalanobis distance never exceeds that of the whole vector, so
@@ -192,17 +193,12 @@ class GatedEKF(ExtendedKalmanFilter):
             if used.size == 0:
                 self.y = np.zeros((0, 1))
                 return GateResult(used, tuple(rejected), 0.0, 0, y)
-            S = S[np.ix_(used, used)]
-            PHT = PHT[:, used]
-            H = H[used]
+            Hu = np.ascontiguousarray(H[used])
             yu = y[used]
-            Ru = R_diag[used]
-            sol = np.linalg.solve(S, np.column_stack([PHT.T, yu]))
-            total = float(yu @ sol[:, -1])
+            dx, P_new, total, S, K = joseph_update(P, Hu, R_diag[used], yu)
         else:
             used = np.arange(z.size)
-            yu, Ru = y, R_diag
-        K = sol[:, :-1].T
+            yu = y
         m = used.size if nis_rows is None else int(np.count_nonzero(used < nis_rows))
         if m == used.size:
             nis = total
@@ -210,9 +206,8 @@ class GatedEKF(ExtendedKalmanFilter):
             nis = 0.0
         else:
             nis = float(yu[:m] @ np.linalg.solve(S[:m, :m], yu[:m]))
-        self.x = self.x + (K @ yu)[:, None]
-        I_KH = self._I - K @ H
-        self.P = I_KH @ P @ I_KH.T + (K * Ru) @ K.T
+        self.x = self.x + dx[:, None]
+        self.P = P_new
         self.S, self.K, self.y = S, K, yu[:, None]
         self.x_post = self.x
         self.P_post = self.P

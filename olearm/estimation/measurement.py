@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.estimation.kernels import accel_measurement_kernel
 from olearm.model import GRAVITY_WORLD, ArmModel
 
 __all__ = ["SensorModel"]
@@ -140,7 +141,7 @@ class SensorModel:
         """Module readings with soft-tissue rotations, and their Jacobian, in place.
 
         Module k reads ``h_k = f_k - δ_k × f_k`` (``exp(-[δ_k]) f_k`` to first order).
-        The same algebra as :meth:`specific_force_jacobian`, batched over the frames.
+        The same algebra as :meth:`specific_force_jacobian`, in a compiled kernel.
 
         Args:
             q: joint angles [rad] (nq,).
@@ -157,6 +158,33 @@ class SensorModel:
             pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL) for fid in self.frame_ids
         ]
         D4 = np.array(derivs)  # (nf, 4, 6, nq): v_dq, a_dq, a_dv, a_da
+        Rz = np.array(
+            [pin.updateFramePlacement(model, data, fid).rotation[2] for fid in self.frame_ids]
+        )
+        acc = np.array(
+            [pin.getFrameAcceleration(model, data, fid, _LOCAL).linear for fid in self.frame_ids]
+        )
+        accel_measurement_kernel(D4, Rz, acc, v, delta, GRAVITY_WORLD[2], h_out, H_out)
+
+    def measure_into_numpy(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        delta: np.ndarray,
+        h_out: np.ndarray,
+        H_out: np.ndarray,
+    ) -> None:
+        """:meth:`measure_into` in plain NumPy (the reference for the compiled kernel)."""
+        model, data, nq = self.model, self.data, self.nq
+        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+        nf = len(self.frame_ids)
+        D4 = np.array(
+            [
+                pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL)
+                for fid in self.frame_ids
+            ]
+        )
         Rz = np.array(
             [pin.updateFramePlacement(model, data, fid).rotation[2] for fid in self.frame_ids]
         )
