@@ -50,8 +50,10 @@ __all__ = [
     "SensorPlacement",
     "arm_robot",
     "arm_urdf_string",
+    "joint_spec",
     "mirror_axis",
     "mirror_rotation",
+    "write_default_urdfs",
 ]
 
 
@@ -291,3 +293,24 @@ def joint_spec(name: str) -> JointSpec:
         if j.name == name:
             return j
     raise UnknownNameError("joint", name, list(JOINT_NAMES))
+
+
+def write_default_urdfs(folder: str) -> list[str]:
+    """Write the default right and left arm URDFs (1.75 m adult) into folder."""
+    from pathlib import Path
+
+    from olearm.recording import atomic_write_text
+
+    out = []
+    for side in ("right", "left"):
+        p = Path(folder) / f"olearm_{side}_arm.urdf"
+        atomic_write_text(p, arm_urdf_string(None, side))
+        out.append(str(p))
+    return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    for path in write_default_urdfs(sys.argv[1] if len(sys.argv) > 1 else "urdf"):
+        print(path)

@@ -214,3 +214,11 @@ def test_from_urdf_file(tmp_path: object) -> None:
         ArmModel.from_urdf(bad)
     with pytest.raises(OlearmError, match="cannot read"):
         ArmModel.from_urdf(Path(str(tmp_path)) / "missing.urdf")
+
+
+def test_shipped_urdfs_are_the_generated_defaults() -> None:
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "urdf"
+    for side in ("right", "left"):
+        assert (root / f"olearm_{side}_arm.urdf").read_text() == arm_urdf_string(None, side)
