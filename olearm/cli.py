@@ -63,6 +63,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from olearm.recording import atomic_write_text, write_recording
     from olearm.simulate import simulate_protocol
 
+    if args.source == "study":
+        return _simulate_study(args)
     if args.source == "protocol":
         sims = simulate_protocol(args.subject, args.trial, seed=args.seed)
         sim = sims[args.subject - 1][args.trial - 1]
@@ -79,6 +81,35 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     truth_path = out.with_name(out.stem + ".truth.csv")
     atomic_write_text(truth_path, "\n".join(lines) + "\n")
     print(f"wrote {out} ({len(sim.recording)} replies), {out.with_suffix('.json')}, {truth_path}")
+    return 0
+
+
+def _simulate_study(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from olearm.estimation.track import track
+    from olearm.recording import atomic_write_text
+    from olearm.simulate import simulate_protocol
+
+    out = Path(args.output)
+    study = simulate_protocol(args.subjects, args.trials, seed=args.seed)
+    methods = args.methods.split(",")
+    flat = [s for row in study for s in row]
+    for sim in tqdm(flat, desc="tracking", unit="trial", disable=args.quiet):
+        subject, trial = sim.truth.subject, sim.truth.trial
+        for m in methods:
+            est = track(sim.recording, calibration=sim.truth.calibration, method=m)
+            est.to_csv(out / m / subject / f"{trial}.csv")
+        tr = sim.truth.traj
+        header = "t," + ",".join(f"{j}_deg" for j in tr.joint_names)
+        rows = np.column_stack([tr.t, np.rad2deg(tr.q)])
+        text = header + "\n" + "\n".join(",".join(f"{v:.6f}" for v in r) for r in rows) + "\n"
+        atomic_write_text(out / "truth" / subject / f"{trial}.csv", text)
+    print(
+        f"wrote {len(flat)} trials x {methods} under {out} and their truth in {out / 'truth'}; "
+        f"now e.g.: olearm stats {out / methods[0]} --reference {out / 'truth'}"
+    )
     return 0
 
 
@@ -202,8 +233,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=2009)
     d.set_defaults(func=_cmd_demo)
     s = sub.add_parser("simulate", help="write a simulated recording (and its truth)")
-    s.add_argument("source", choices=["protocol", "ue_adl"])
-    s.add_argument("-o", "--output", required=True, help="recording CSV to write")
+    s.add_argument(
+        "source",
+        choices=["protocol", "ue_adl", "study"],
+        help="one protocol trial, one real clip, or the whole §V study tracked into a folder",
+    )
+    s.add_argument("-o", "--output", required=True, help="recording CSV (study: folder) to write")
+    s.add_argument("--subjects", type=int, default=5, help="study: subjects")
+    s.add_argument("--trials", type=int, default=10, help="study: trials per subject")
+    s.add_argument("--methods", default="ekf,smoother,paper", help="study: methods to track with")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--subject", type=int, default=1, help="protocol subject (1-based)")
     s.add_argument("--trial", type=int, default=1, help="protocol trial (1-based)")
     s.add_argument("--clip", default="ADL001DR1", help="ue_adl clip name")

@@ -28,11 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from olearm.arm_urdf import JOINT_NAMES as ARM_JOINT_NAMES
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
 from olearm.stats import (
     DEFAULT_N_POINTS,
     ICC_FORMS,
     PAIRINGS,
+    agreement,
     range_of_motion,
     reliability,
     repeatability,
@@ -47,24 +49,18 @@ __all__ = [
     "UE_ADL_TASKS",
     "Study",
     "format_report",
+    "format_validity",
     "load_estimates",
     "load_study",
     "load_ue_adl",
     "main",
     "report",
+    "validity",
 ]
 
 FloatArray = NDArray[np.float64]
 
-JOINT_NAMES = (
-    "shoulder_plane",
-    "shoulder_elevation",
-    "shoulder_rotation",
-    "elbow_flexion",
-    "forearm_pronation",
-    "wrist_flexion",
-    "wrist_deviation",
-)
+JOINT_NAMES = ARM_JOINT_NAMES
 """olearm's seven arm joints, in kinematic order."""
 
 UE_ADL_COLUMNS = {
@@ -377,7 +373,10 @@ def _read_estimate_file(path: Path) -> tuple[list[str], FloatArray, FloatArray |
     header, body = _read_table(path)
     joints, in_deg, t_col = _estimate_columns(path, header)
     idx = [i for i, h in enumerate(header) if i != t_col]
-    values = _columns(path, header, body, idx)
+    keep = [k for k, j in enumerate(joints) if not j.endswith("_sd")]
+    values = _columns(path, header, body, [idx[k] for k in keep])
+    joints = [joints[k] for k in keep]
+    in_deg = [in_deg[k] for k in keep]
     values[:, in_deg] = np.deg2rad(values[:, in_deg])
     if t_col is None:
         return joints, values, None
@@ -391,8 +390,9 @@ def load_estimates(root: str | Path, sample_rate_hz: float | None = None) -> Stu
     """Load joint-angle estimates laid out as ``DIR/<subject>/<trial>.csv``.
 
     Each CSV has a header row. A column ``t`` holds sample times in s (optional); every other
-    column is a joint: ``<joint>_deg`` in degrees, ``<joint>_rad`` or ``<joint>`` in radians.
-    This reads olearm's estimate export (``t,shoulder_plane_deg,...,wrist_deviation_deg``).
+    column is a joint: ``<joint>_deg`` in degrees, ``<joint>_rad`` or ``<joint>`` in radians;
+    uncertainty columns ``<joint>_sd_deg`` / ``<joint>_sd_rad`` are ignored. This reads
+    olearm's estimate export (``t,shoulder_plane_deg,...,shoulder_plane_sd_deg,...``).
     Subjects are the sub-folders holding at least one ``.csv`` (others are ignored), sorted by
     name; trials are their ``.csv`` files in natural order (``trial2`` before ``trial10``).
     Every trial must have the same joints (column order may differ).
@@ -648,6 +648,74 @@ def _title(d: dict[str, Any]) -> str:
     )
 
 
+def validity(study: Study, reference: Study) -> dict[str, Any]:
+    """Agreement of a study's angles with a reference study of the same trials.
+
+    Trials are matched by subject and trial name and must have the same number of samples
+    (e.g. olearm estimates against the simulator's truth, or against optical mocap resampled
+    to the estimate's times). Statistics pool all samples of all trials, per joint.
+
+    Args:
+        study: the estimates.
+        reference: the reference (same joints, subjects, trials, lengths).
+
+    Returns:
+        ``{"joints": [...], "<joint>": {"r", "rmse_deg", "bias_deg", "loa_low_deg",
+        "loa_high_deg"}, "n_samples": int}``.
+
+    Raises:
+        OlearmError: trials or joints that do not match.
+    """
+    ref_joints = list(reference.joint_names)
+    missing = [j for j in study.joint_names if j not in ref_joints]
+    if missing:
+        raise OlearmError(f"reference lacks joints {missing}")
+    ref_index = {
+        (s, n): trial
+        for s, names, trials in zip(
+            reference.subjects, reference.trial_names, reference.trials, strict=True
+        )
+        for n, trial in zip(names, trials, strict=True)
+    }
+    est_rows, ref_rows = [], []
+    for s, names, trials in zip(study.subjects, study.trial_names, study.trials, strict=True):
+        for n, trial in zip(names, trials, strict=True):
+            ref = ref_index.get((s, n))
+            if ref is None:
+                raise OlearmError(f"reference has no trial {s}/{n}")
+            if ref.shape[0] != trial.shape[0]:
+                raise OlearmError(
+                    f"trial {s}/{n}: {trial.shape[0]} samples but the reference has {ref.shape[0]}"
+                )
+            est_rows.append(trial)
+            ref_rows.append(ref[:, [ref_joints.index(j) for j in study.joint_names]])
+    ag = agreement(np.concatenate(est_rows), np.concatenate(ref_rows))
+    out: dict[str, Any] = {"joints": list(study.joint_names), "n_samples": int(ag.n_samples)}
+    for k, j in enumerate(study.joint_names):
+        out[j] = {
+            "r": float(ag.r[k]),
+            "rmse_deg": float(_deg(ag.rmse[k])),
+            "bias_deg": float(_deg(ag.bias[k])),
+            "loa_low_deg": float(_deg(ag.loa_low[k])),
+            "loa_high_deg": float(_deg(ag.loa_high[k])),
+        }
+    return out
+
+
+def format_validity(v: dict[str, Any]) -> str:
+    """Text table of a :func:`validity` dict."""
+    lines = ["Validity against the reference (all samples pooled)", ""]
+    lines.append(f"{'joint':<20}{'r':>8}{'RMSE':>9}{'bias':>9}{'LoA low':>9}{'LoA high':>9}")
+    for j in v["joints"]:
+        e = v[j]
+        lines.append(
+            f"{j:<20}{e['r']:>8.3f}{e['rmse_deg']:>9.2f}{e['bias_deg']:>9.2f}"
+            f"{e['loa_low_deg']:>9.2f}{e['loa_high_deg']:>9.2f}"
+        )
+    lines.append("(degrees; LoA: Bland-Altman 95 % limits of agreement)")
+    return "\n".join(lines) + "\n"
+
+
 def format_report(d: dict[str, Any]) -> str:
     """Text tables of a :func:`report` dict (angles in degrees, ICC dimensionless).
 
@@ -717,6 +785,9 @@ def _parser() -> argparse.ArgumentParser:
         help="ICC trial pairs: between 2 subjects (paper, default) or within 1 subject",
     )
     p.add_argument("--rate", type=float, default=None, help="sample rate override, Hz")
+    p.add_argument(
+        "--reference", default=None, help="folder of reference angles (same layout) for validity"
+    )
     return p
 
 
@@ -744,8 +815,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             form=args.form,
             pairing=args.pairing,
         )
+        if args.reference:
+            ref = load_study(args.reference, task=args.task, sample_rate_hz=args.rate)
+            d["validity"] = validity(study, ref)
     except OlearmError as exc:
         print(f"olearm stats: error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(d, indent=2) if args.json else format_report(d), end="\n" if args.json else "")
+    text = json.dumps(d, indent=2) if args.json else format_report(d)
+    if not args.json and "validity" in d:
+        text += "\n" + format_validity(d["validity"])
+    print(text, end="\n" if args.json else "")
     return 0
