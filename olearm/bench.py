@@ -128,9 +128,8 @@ def run_bench(
         sims = make()
         res = {m: score(sims, m, config, progress) for m in methods}
         if "ekf" in res and "ekf_naive" in res:
-            res["ekf"]["speedup_vs_naive"] = (
-                res["ekf"]["steps_per_s"] / res["ekf_naive"]["steps_per_s"]
-            )
+            fast, slow = res["ekf"]["steps_per_s"], res["ekf_naive"]["steps_per_s"]
+            res["ekf"]["speedup_vs_naive"] = float(fast) / float(slow)  # type: ignore[arg-type]
         out[name] = {"methods": res, "trials": len(sims)}
     return {
         "datasets": out,

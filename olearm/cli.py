@@ -191,6 +191,11 @@ def _cmd_live(args: argparse.Namespace) -> int:
 
         viewer = LiveViewer()
     angles = Path(args.output).with_suffix(".angles.csv") if args.output else None
+
+    def viewer_callback(est: object) -> None:
+        if viewer is not None:
+            viewer.update(est.q)  # type: ignore[attr-defined]
+
     print(
         "olearm live: polling 3 nodes at",
         args.rate,
@@ -205,7 +210,7 @@ def _cmd_live(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         recording_path=args.output,
         angles_path=angles,
-        on_estimate=(lambda e: viewer.update(e.q)) if viewer is not None else None,
+        on_estimate=viewer_callback,
         sim_counts=counts,
     )
     link = res["link"]

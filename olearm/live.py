@@ -115,11 +115,10 @@ class LiveTracker:
         if seq is None:
             k = int(np.floor((t - self._t0) / self.dt + 0.5))
         else:
-            ref = max(self._cycle, 0)
-            k = ref + ((seq - ref + 32768) % 65536) - 32768
             if self._cycle < 0:
-                self._seq0 = k
-            k -= self._seq0
+                self._seq0 = int(seq)
+            ref = max(self._cycle, 0) + self._seq0
+            k = ref + ((int(seq) - ref + 32768) % 65536) - 32768 - self._seq0
         out: list[LiveEstimate] = []
         if k <= self._last_done:
             self.late_dropped += 1

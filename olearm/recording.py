@@ -405,7 +405,8 @@ def _parse_rows(lines: Iterable[str], source: str) -> dict[int, list]:
             )
         if LOCATIONS[rec["location"]] != node:
             raise FormatError(
-                f"location {rec['location']} belongs to node {LOCATIONS[rec['location']]}, not {node}",
+                f"location {rec['location']} belongs to node "
+                f"{LOCATIONS[rec['location']]}, not {node}",
                 source=source,
                 line=lineno,
                 field="node",
@@ -414,7 +415,8 @@ def _parse_rows(lines: Iterable[str], source: str) -> dict[int, list]:
         for name in ("x", "y", "z"):
             if not spec.min_count <= ints[name] <= spec.max_count:
                 raise FormatError(
-                    f"accelerometer count {ints[name]} outside [{spec.min_count}, {spec.max_count}]",
+                    f"accelerometer count {ints[name]} outside "
+                    f"[{spec.min_count}, {spec.max_count}]",
                     source=source,
                     line=lineno,
                     field=name,
@@ -474,7 +476,8 @@ def read_recording(
         else:
             meta = _infer_meta(per_node)
             warnings.warn(
-                f"{p}: no sidecar {side.name}; rate inferred as {meta.rate_hz:g} Hz, default device constants",
+                f"{p}: no sidecar {side.name}; rate inferred as {meta.rate_hz:g} Hz, "
+                "default device constants",
                 stacklevel=2,
             )
     streams = {}

@@ -62,7 +62,7 @@ class JointTrajectory:
 
 
 def min_jerk(
-    times: Sequence[float], poses: np.ndarray, rate_hz: float
+    times: Sequence[float] | np.ndarray, poses: np.ndarray, rate_hz: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk (quintic, rest-to-rest) motion through via poses.
 
@@ -80,7 +80,7 @@ def min_jerk(
         raise ShapeError("poses", f"({tv.size}, nq)", P.shape)
     if np.any(np.diff(tv) <= 0):
         raise OlearmError("via-point times must be strictly increasing")
-    n = int(round((tv[-1] - tv[0]) * rate_hz)) + 1
+    n = round((tv[-1] - tv[0]) * rate_hz) + 1
     t = tv[0] + np.arange(n) / rate_hz
     seg = np.clip(np.searchsorted(tv, t, side="right") - 1, 0, tv.size - 2)
     T = tv[seg + 1] - tv[seg]

@@ -10,7 +10,6 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from olearm import OlearmError, UnknownNameError
-from olearm.calibration import Measurements
 from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.measurement import SensorModel

@@ -109,7 +109,9 @@ def test_sensor_velocity_and_acceleration_match_finite_differences(arm: ArmModel
     for _ in range(5):
         q0, v0, a0 = _random_q(arm, rng) * 0.8, rng.normal(0, 1.5, 7), rng.normal(0, 5, 7)
 
-        def pos(t: float) -> dict[str, np.ndarray]:
+        def pos(
+            t: float, q0: np.ndarray = q0, v0: np.ndarray = v0, a0: np.ndarray = a0
+        ) -> dict[str, np.ndarray]:
             q = q0 + v0 * t + 0.5 * a0 * t * t
             return {f: arm.frame_placement(q, f)[:3, 3] for f in SENSOR_FRAMES}
 

@@ -20,7 +20,11 @@ from olearm.recording import (
     write_recording,
 )
 
-GOOD = "t,type,location,node,encoder,x,y,z\n0.000000,D,shoulder,1,10,1024,0,-3\n0.001000,D,elbow,2,-5,1000,12,40\n"
+GOOD = (
+    "t,type,location,node,encoder,x,y,z\n"
+    "0.000000,D,shoulder,1,10,1024,0,-3\n"
+    "0.001000,D,elbow,2,-5,1000,12,40\n"
+)
 
 
 def _random_recording(rng: np.random.Generator, m: int = 50) -> Recording:

@@ -54,13 +54,15 @@ def test_ideal_sensors_read_the_truth() -> None:
     from olearm.model import ArmModel
 
     arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
-    f = np.array([arm.specific_force(traj.q[i], traj.qd[i], traj.qdd[i]) for i in range(0, 1000, 50)])
+    f = np.array(
+        [arm.specific_force(traj.q[i], traj.qd[i], traj.qdd[i]) for i in range(0, 1000, 50)]
+    )
     np.testing.assert_allclose(meas.f_sensor[::50][: f.shape[0]], f, atol=0.02)  # 1 count = 0.0096
 
 
 def test_realistic_errors_are_present_and_documented_size() -> None:
     rng = np.random.default_rng(0)
-    cal, betas = sample_subject(rng)
+    cal, _betas = sample_subject(rng)
     sf = cal.ole["elbow_flexion"].table
     assert sf is not None and np.ptp(sf.scale_factors) > 0.01  # the true SF is not constant
     traj = paper_protocol(0, 0)

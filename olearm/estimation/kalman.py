@@ -139,6 +139,9 @@ class GateResult:
 class GatedEKF(ExtendedKalmanFilter):
     """filterpy's EKF with a gated, solve-based update (state as a column vector)."""
 
+    x: np.ndarray
+    P: np.ndarray
+
     def update_gated(
         self,
         z: np.ndarray,
@@ -175,7 +178,8 @@ class GatedEKF(ExtendedKalmanFilter):
         Returns:
             What was used and rejected, and the NIS.
         """
-        P = self.P
+        P: np.ndarray = self.P
+        x: np.ndarray = self.x
         y = z - hx
         dx, P_new, total, S, K = joseph_update(P, np.ascontiguousarray(H), R_diag, y)
         if thr_min is None:
@@ -206,7 +210,7 @@ class GatedEKF(ExtendedKalmanFilter):
             nis = 0.0
         else:
             nis = float(yu[:m] @ np.linalg.solve(S[:m, :m], yu[:m]))
-        self.x = self.x + dx[:, None]
+        self.x = x + dx[:, None]
         self.P = P_new
         self.S, self.K, self.y = S, K, yu[:, None]
         self.x_post = self.x

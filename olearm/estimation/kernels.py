@@ -14,7 +14,7 @@ __all__ = ["accel_measurement_kernel", "joseph_update"]
 
 
 @njit(cache=True)
-def accel_measurement_kernel(  # noqa: PLR0913
+def accel_measurement_kernel(
     D4: np.ndarray,
     Rz: np.ndarray,
     acc: np.ndarray,

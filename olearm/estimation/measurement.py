@@ -151,9 +151,9 @@ class SensorModel:
             h_out: receives the readings [m/s²], (3 * len(frames),).
             H_out: receives dh/d[q, v, a, δ], (3 * len(frames), 3 nq + 3 * len(frames)).
         """
-        model, data, nq = self.model, self.data, self.nq
+        model, data, _nq = self.model, self.data, self.nq
         pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
-        nf = len(self.frame_ids)
+        len(self.frame_ids)
         derivs = [
             pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL) for fid in self.frame_ids
         ]

@@ -29,7 +29,7 @@ def rts_smooth(
     """
     if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
         raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
-    n, dim = run.x.shape
+    n, _dim = run.x.shape
     F = run.F
     xs = run.x.copy()
     Ps = run.P_post.copy()

@@ -169,7 +169,8 @@ class OleSensor:
                 warnings.warn(
                     f"{int(np.count_nonzero(outside))} OLE sample(s) beyond the calibrated range "
                     f"[{np.rad2deg(self.table.alpha_c[0]):.0f}°, "
-                    f"{np.rad2deg(self.table.alpha_c[-1]):.0f}°]: scale factor held at the end value",
+                    f"{np.rad2deg(self.table.alpha_c[-1]):.0f}°]: "
+                    "scale factor held at the end value",
                     stacklevel=2,
                 )
         return self.displacement_to_angle(dx)
