@@ -22,11 +22,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
+from olearm.errors import FormatError, OlearmError, UnknownNameError
 from olearm.mocap import (
     MarkerData,
     RigidCluster,
@@ -36,6 +35,14 @@ from olearm.mocap import (
     lowpass,
     read_vicon_csv,
     reconstruct,
+)
+from olearm.mocap_ik import (
+    JOINT_LIMITS_DEG,
+    JOINT_NAMES,
+    SEGMENTS,
+    fit_joint_angles,
+    segment_rotations,
+    sensor_points,
 )
 
 __all__ = [
@@ -60,155 +67,15 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-JOINT_NAMES: tuple[str, ...] = tuple(
-    "shoulder_plane shoulder_elevation shoulder_rotation elbow_flexion forearm_pronation"
-    " wrist_flexion wrist_deviation".split()
-)
-JOINT_LIMITS_DEG = np.array(
-    [[-90, 150], [-30, 180], [-90, 110], [-10, 150], [-90, 90], [-70, 80], [-25, 40]], float
-)
-SEGMENTS = ("upper_arm", "forearm", "hand")
 R_LAB_THORAX = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 """Columns: thorax x, y, z axes in lab coordinates."""
 
-_AXES = np.array(
-    [[0, 0, 1], [-1, 0, 0], [0, 0, 1], [0, -1, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0]], float
-)
-_SEG_END = (3, 5, 7)
 _CLUSTERS = ("RSHO", "RUAR", "RLAR", "RHAN")
 _LANDMARKS = ("RLEP", "RMEP", "RSPR", "RSPU")
 _STYL = ("RHAN", "RLAR")
 _DATA = "data/ue_adl"
 _ARRAYS = ("t", "q", "qd", "qdd", "gh_centre", "ik_residual_deg")
 _PER_SEGMENT = {"R": "R_thorax_segment", "p": "p_thorax_sensor", "a": "a_thorax_sensor"}
-
-
-def segment_rotations(q: ArrayLike) -> dict[str, FloatArray]:
-    """Model segment orientations ``R_thorax_segment`` for joint angles ``q`` (rad).
-
-    Args:
-        q: ``(7,)`` or ``(n, 7)`` joint angles in :data:`JOINT_NAMES` order (rad).
-
-    Returns:
-        'upper_arm', 'forearm', 'hand' -> ``(3, 3)`` or ``(n, 3, 3)`` rotation matrices.
-    """
-    qa = np.asarray(q, dtype=np.float64)
-    if qa.shape[-1:] != (7,) or qa.ndim > 2:
-        raise ShapeError("q", "(7,) or (n, 7)", qa.shape)
-    q2 = np.atleast_2d(qa)
-    sh = Rotation.from_euler("ZXZ", np.stack([q2[:, 0], -q2[:, 1], q2[:, 2]], axis=1))
-    el = Rotation.from_euler("YZ", np.stack([-q2[:, 3], q2[:, 4]], axis=1))
-    wr = Rotation.from_euler("XY", q2[:, 5:7])
-    out = {"upper_arm": sh, "forearm": sh * el, "hand": sh * el * wr}
-    return {k: (v.as_matrix()[0] if qa.ndim == 1 else v.as_matrix()) for k, v in out.items()}
-
-
-def sensor_points(upper_arm_m: float, forearm_m: float) -> dict[str, FloatArray]:
-    """Tracker module positions (m) in their segment frames, for segment lengths (m)."""
-    return {
-        "upper_arm": np.array([0.0, -0.045, -0.6 * upper_arm_m]),
-        "forearm": np.array([0.0, -0.035, -0.7 * forearm_m]),
-        "hand": np.array([0.0, -0.02, -0.04]),
-    }
-
-
-def _hat(v: FloatArray) -> FloatArray:
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-
-
-def _jl_inv(phi: FloatArray) -> FloatArray:
-    th = float(np.linalg.norm(phi))
-    k = _hat(phi)
-    c = 1 / 12 if th < 1e-6 else 1 / th**2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
-    return np.eye(3) - 0.5 * k + c * (k @ k)
-
-
-def _chain(q: FloatArray) -> FloatArray:
-    """Cumulative rotations ``A[k]`` before joint ``k`` (``A[7]`` = hand), ``(8, 3, 3)``."""
-    step = Rotation.from_rotvec(_AXES * q[:, None]).as_matrix()
-    acc = np.empty((8, 3, 3))
-    acc[0] = np.eye(3)
-    for k in range(7):
-        acc[k + 1] = acc[k] @ step[k]
-    return acc
-
-
-def _euler_guess(meas: FloatArray) -> FloatArray:
-    a, b, c = Rotation.from_matrix(meas[0]).as_euler("ZXZ")
-    shoulder = np.angle(np.exp(1j * np.array([a + np.pi, b, c + np.pi])))
-    el = Rotation.from_matrix(meas[0].T @ meas[1]).as_euler("YZX")
-    wr = Rotation.from_matrix(meas[1].T @ meas[2]).as_euler("XYZ")
-    return np.concatenate([shoulder, [-el[0], el[1]], wr[:2]])
-
-
-def _solve(meas: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
-    def fun(q: FloatArray) -> FloatArray:
-        acc = _chain(q)
-        err = np.einsum("sji,sjk->sik", acc[list(_SEG_END)], meas)
-        return np.asarray(Rotation.from_matrix(err).as_rotvec().reshape(9))
-
-    def jac(q: FloatArray) -> FloatArray:
-        acc = _chain(q)
-        r = fun(q).reshape(3, 3)
-        out = np.zeros((9, 7))
-        for s, end in enumerate(_SEG_END):
-            ji = _jl_inv(r[s])
-            for k in range(end):
-                out[3 * s : 3 * s + 3, k] = -ji @ (acc[end].T @ (acc[k] @ _AXES[k]))
-        return out
-
-    start = np.clip(x0, lo + 1e-9, hi - 1e-9)
-    res = least_squares(fun, start, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    return np.asarray(res.x)
-
-
-def fit_joint_angles(
-    R_thorax_segment: Mapping[str, ArrayLike], q_init: ArrayLike | None = None
-) -> tuple[FloatArray, FloatArray]:
-    """Joint angles per frame by bounded least squares on the three segment orientations.
-
-    Per frame the residual is the rotation vector of ``R_model(q)^T R_measured`` for each
-    segment (9 residuals); the fit is warm-started from the previous frame (the first frame
-    and the first after a gap start from an Euler decomposition) and bounded by
-    :data:`JOINT_LIMITS_DEG`.
-
-    Args:
-        R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
-            orientations; frames with NaN give NaN.
-        q_init: optional ``(7,)`` start for the first frame (rad).
-
-    Returns:
-        ``q (n, 7)`` (rad) and the per-segment orientation residual ``(n, 3)`` (deg).
-
-    Raises:
-        OlearmError: a segment is missing.
-        ShapeError: wrong array shapes.
-    """
-    missing = [s for s in SEGMENTS if s not in R_thorax_segment]
-    if missing:
-        raise OlearmError(f"R_thorax_segment lacks {missing}")
-    arrs = [np.asarray(R_thorax_segment[s], np.float64) for s in SEGMENTS]
-    for s, r in zip(SEGMENTS, arrs, strict=True):
-        if r.ndim != 3 or r.shape[1:] != (3, 3) or r.shape[0] != arrs[0].shape[0]:
-            raise ShapeError(f"R_thorax_segment['{s}']", f"({arrs[0].shape[0]}, 3, 3)", r.shape)
-    if q_init is not None and np.shape(q_init) != (7,):
-        raise ShapeError("q_init", "(7,)", np.shape(q_init))
-    meas = np.stack(arrs, axis=1)
-    lo, hi = np.deg2rad(JOINT_LIMITS_DEG).T
-    n = meas.shape[0]
-    q = np.full((n, 7), np.nan)
-    resid = np.full((n, 3), np.nan)
-    prev = None if q_init is None else np.asarray(q_init, np.float64)
-    for i in range(n):
-        if np.isnan(meas[i]).any():
-            prev = None
-            continue
-        q[i] = _solve(meas[i], _euler_guess(meas[i]) if prev is None else prev, lo, hi)
-        prev = q[i]
-        model = _chain(q[i])[list(_SEG_END)]
-        err = Rotation.from_matrix(np.einsum("sji,sjk->sik", model, meas[i])).magnitude()
-        resid[i] = np.rad2deg(err)
-    return q, resid
 
 
 @dataclass(frozen=True, eq=False)

@@ -237,3 +237,20 @@ def test_process_reproduces_shipped() -> None:
     info = read_adlinfo(SHARED / "ADLinfo.xlsx")
     assert set(info) == {f"ADL{i:03d}" for i in range(1, 17)}
     assert info["ADL002"].forearm_m["R"] == pytest.approx(0.225)
+
+
+def test_scipy_convention_matches_the_pinocchio_model() -> None:
+    """olearm.mocap_ik (scipy, used to fit the real clips) and ArmModel agree."""
+    from olearm.mocap_ik import JOINT_LIMITS_DEG, JOINT_NAMES, segment_rotations
+    from olearm.model import ArmModel
+
+    arm = ArmModel.default()
+    assert tuple(JOINT_NAMES) == arm.joint_names
+    np.testing.assert_allclose(np.deg2rad(JOINT_LIMITS_DEG[:, 0]), arm.lower, atol=1e-12)
+    np.testing.assert_allclose(np.deg2rad(JOINT_LIMITS_DEG[:, 1]), arm.upper, atol=1e-12)
+    rng = np.random.default_rng(41)
+    for _ in range(10):
+        q = rng.uniform(arm.lower, arm.upper)
+        R = segment_rotations(q)
+        for seg in ("upper_arm", "forearm", "hand"):
+            np.testing.assert_allclose(R[seg], arm.frame_placement(q, seg)[:3, :3], atol=1e-12)
