@@ -2,9 +2,9 @@
 
 Replies arrive one node at a time. :class:`LiveTracker` bins them into polling cycles
 (by the request's sequence number from the wire, or else by the host time nearest
-``t0 + k / rate``); a cycle is processed as soon as all three nodes have answered in it,
-or when replies ``max_wait_cycles`` newer show that the missing ones are not coming. Empty cycles
-are predicted through.
+``t0 + k / rate``); a cycle is processed as soon as every node still alive has answered
+in it, or when replies ``max_wait_cycles`` newer show that the missing ones are not
+coming. Empty cycles are predicted through.
 """
 
 from __future__ import annotations
@@ -60,6 +60,8 @@ class LiveTracker:
             estimate's latency (NaN without it).
         max_wait_cycles: an incomplete cycle is processed once replies this many cycles
             newer have arrived (complete cycles go at once).
+        dead_after_cycles: a node silent for this many cycles is not waited for (its
+            absence then costs no latency).
     """
 
     def __init__(
@@ -71,7 +73,8 @@ class LiveTracker:
         config: EkfConfig | None = None,
         device: DeviceConstants | None = None,
         clock: Callable[[], float] | None = None,
-        max_wait_cycles: int = 10,
+        max_wait_cycles: int = 50,
+        dead_after_cycles: int = 10,
     ) -> None:
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise OlearmError(f"rate_hz must be > 0, got {rate_hz}")
@@ -82,6 +85,8 @@ class LiveTracker:
         self.device = device or DeviceConstants()
         self.clock = clock
         self.max_wait_cycles = int(max_wait_cycles)
+        self.dead_after_cycles = int(dead_after_cycles)
+        self._last_seen = dict.fromkeys((1, 2, 3), -(10**9))
         self._t0: float | None = None
         self._cycle = -1
         self._last_done = -1
@@ -123,11 +128,18 @@ class LiveTracker:
         if k <= self._last_done:
             self.late_dropped += 1
             return out
+        if self._cycle < 0:
+            self._last_seen = dict.fromkeys((1, 2, 3), k)
         self._cycle = max(self._cycle, k)
+        self._last_seen[node] = max(self._last_seen[node], k)
         self._pending.setdefault(k, {})[node] = (t, encoder, xyz)
+        alive = {
+            n for n, last in self._last_seen.items() if self._cycle - last <= self.dead_after_cycles
+        }
         while self._pending:
             first = min(self._pending)
-            if len(self._pending[first]) == 3 or self._cycle - first >= self.max_wait_cycles:
+            complete = alive <= set(self._pending[first])
+            if complete or self._cycle - first >= self.max_wait_cycles:
                 out.append(self._finish(first))
             else:
                 break
@@ -219,6 +231,7 @@ def run_live(
     on_estimate: Callable[[LiveEstimate], None] | None = None,
     sim_counts: dict[int, np.ndarray] | None = None,
     stop: object | None = None,
+    max_replies: int | None = None,
 ) -> dict[str, object]:
     """Poll the network, track every cycle, write the recording and the angles as they come.
 
@@ -233,6 +246,7 @@ def run_live(
         on_estimate: called with each estimate (e.g. a live viewer).
         sim_counts: counts per node (N, 4) for the simulated nodes to play.
         stop: a threading.Event that ends the run.
+        max_replies: stop after this many replies.
 
     Returns:
         Summary: cycles, replies, latency percentiles [ms] (host receipt -> estimate, and
@@ -267,7 +281,12 @@ def run_live(
             if angles_path is not None:
                 angles = AnglesWriter(angles_path, live.arm.joint_names)
             cycle_seqs: list[tuple[int, int]] = []
-            for sample in client.samples(duration_s=duration_s, stop=stop):  # type: ignore[arg-type]
+            samples = client.samples(
+                duration_s=duration_s,
+                stop=stop,  # type: ignore[arg-type]
+                max_samples=max_replies,
+            )
+            for sample in samples:
                 r = sample.reply
                 ests = live.feed(sample.t, r.node, r.encoder, (r.x, r.y, r.z), seq=r.seq)
                 if net is not None and ests:
@@ -286,8 +305,11 @@ def run_live(
                     if on_estimate is not None:
                         on_estimate(est)
             for est in live.flush():
+                lat_host.append(est.latency_s)
                 if angles is not None:
                     angles.write(est)
+                if on_estimate is not None:
+                    on_estimate(est)
             stats = client.stats().as_dict()
     finally:
         if angles is not None:

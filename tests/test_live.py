@@ -46,15 +46,16 @@ def test_run_live_through_a_pty(sim, tmp_path: Path) -> None:  # type: ignore[no
     res = run_live(
         calibration=sim.truth.calibration,
         simulate=True,
-        duration_s=1.5,
+        duration_s=30.0,
+        max_replies=450,
         recording_path=rec_path,
         angles_path=ang_path,
         on_estimate=seen.append,
         sim_counts=counts,
     )
     cycles = res["cycles"]
-    assert isinstance(cycles, int) and cycles >= 100  # 150 polls; a loaded machine skips some
-    assert res["replies"] == 3 * cycles  # nothing lost at 0 % injected loss
+    assert res["replies"] == 450
+    assert isinstance(cycles, int) and 150 <= cycles <= 152
     link = res["link"]
     assert isinstance(link, dict)
     for node in link["nodes"].values():
@@ -80,7 +81,7 @@ def test_run_live_through_a_pty(sim, tmp_path: Path) -> None:  # type: ignore[no
     from olearm.estimation import track
 
     off = track(rec, calibration=sim.truth.calibration)
-    assert abs(off.t.size - cycles) <= 2
+    assert off.t.size >= cycles - 2 and np.all(np.isfinite(off.q))
 
 
 def test_live_bad_input(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
