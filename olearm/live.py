@@ -3,8 +3,9 @@
 Replies arrive one node at a time. :class:`LiveTracker` bins them into polling cycles
 (by the request's sequence number from the wire, or else by the host time nearest
 ``t0 + k / rate``); a cycle is processed as soon as every node still alive has answered
-in it, or when replies ``max_wait_cycles`` newer show that the missing ones are not
-coming. Empty cycles are predicted through.
+in it (a node that has already answered a later cycle skipped this one), or when
+replies ``max_wait_cycles`` newer show that the missing ones are not coming. Empty
+cycles are predicted through.
 """
 
 from __future__ import annotations
@@ -133,13 +134,18 @@ class LiveTracker:
         self._cycle = max(self._cycle, k)
         self._last_seen[node] = max(self._last_seen[node], k)
         self._pending.setdefault(k, {})[node] = (t, encoder, xyz)
-        alive = {
-            n for n, last in self._last_seen.items() if self._cycle - last <= self.dead_after_cycles
-        }
         while self._pending:
             first = min(self._pending)
-            complete = alive <= set(self._pending[first])
-            if complete or self._cycle - first >= self.max_wait_cycles:
+            # a node's replies arrive in order: one that has answered a later cycle, or has
+            # been silent for dead_after_cycles, will not answer this one
+            waiting = [
+                n
+                for n, last in self._last_seen.items()
+                if n not in self._pending[first]
+                and last <= first
+                and self._cycle - last <= self.dead_after_cycles
+            ]
+            if not waiting or self._cycle - first >= self.max_wait_cycles:
                 out.append(self._finish(first))
             else:
                 break

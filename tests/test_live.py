@@ -92,3 +92,22 @@ def test_live_bad_input(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped
         live.feed(0.0, 4, 0, (0, 0, 0))
     with pytest.raises(OlearmError, match="rate_hz"):
         LiveTracker(sim.truth.calibration, rate_hz=0)
+
+
+def test_dead_node_costs_no_latency(sim) -> None:  # type: ignore[no-untyped-def]
+    """Once a node has been silent for dead_after_cycles, cycles no longer wait for it."""
+    live = LiveTracker(sim.truth.calibration, sim.recording.meta.rate_hz)
+    rows = [(r[0], r[2], r[3], r[4], r[5], r[6], r[7]) for r in sim.recording.rows()]
+    cut = [r for r in rows if not (r[2] == 2 and r[0] > 2.0)]  # the elbow node dies at 2 s
+    lag, t_est = [], []
+    for row in cut:
+        for est in live.feed_rows([row]):
+            lag.append(row[0] - est.t)
+            t_est.append(est.t)
+    lag_a, t_a = np.array(lag), np.array(t_est)
+    assert t_a.size > 990
+    # lost replies (0.5 %) and the dead node: a cycle goes as soon as the others answer
+    # the next one, never after the 0.5 s safety wait
+    assert np.max(lag_a[t_a < 1.9]) < 0.025
+    assert np.max(lag_a[t_a > 2.2]) < 0.025
+    assert np.max(lag_a) < 0.15  # at the moment it dies: dead_after_cycles
