@@ -10,6 +10,7 @@ recording into :class:`Measurements` in the model's frames.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +20,12 @@ from olearm.errors import OlearmError, UnknownNameError
 from olearm.recording import AlignedSamples, DeviceConstants, Recording
 from olearm.sensors.accel import STANDARD_GRAVITY, AccelErrors
 from olearm.sensors.ole import OleSensor
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+    from pathlib import Path
+
+    from olearm.calibration_io import CalibrationReport
 
 __all__ = [
     "NOMINAL_OLE_RADIUS_M",
@@ -133,6 +140,21 @@ class SubjectCalibration:
             side=side,
             provenance={"kind": "nominal"},
         )
+
+    def save(
+        self, path: str | Path, report: CalibrationReport | Mapping[str, Any] | None = None
+    ) -> None:
+        """Write this calibration as JSON; see :func:`olearm.calibration_io.save_calibration`."""
+        from olearm.calibration_io import save_calibration
+
+        save_calibration(self, path, report)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SubjectCalibration:
+        """Read a calibration JSON file; see :func:`olearm.calibration_io.load_calibration`."""
+        from olearm.calibration_io import load_calibration
+
+        return load_calibration(path)
 
     def apply(
         self, rec: Recording | AlignedSamples, device: DeviceConstants | None = None

@@ -1,0 +1,632 @@
+"""Fit a subject's calibration from a calibration session.
+
+:func:`calibrate` turns a :class:`~olearm.calibration_session.CalibrationSession` into a
+:class:`~olearm.calibration.SubjectCalibration` and a
+:class:`~olearm.calibration_io.CalibrationReport` (see ``docs/calibration.md``):
+
+* OLE, per joint, from the holds of its gestures (reference angle: the goniometer reading,
+  else the nominal gesture angle). R is the least-squares slope of Δx against the angle.
+  ``ole_fit="poly"`` (default): a cubic Δx(α) through all holds gives the zero count (its
+  value at 0°) and an eq. 3 table every 5° over the held range. ``ole_fit="table"``: the
+  paper's procedure, repeated holds of a gesture averaged, one table row per gesture, the
+  zero count interpolated at 0°. Beyond the held range the OleSensor holds SF at its end
+  value and warns.
+* Accelerometer, per module: reading = K·R_model_sensorᵀ·f + b with bias b and K symmetric
+  (``accel_model="symmetric"``, default; ``"diagonal"``: K = diag(scale), M = I). The
+  rotation part of the cross-axis matrix cannot be told from the mounting, so it is fitted
+  as mounting. b and K from |f| = 1 g per hold, R by Wahba/Kabsch against the model-predicted
+  gravity, refined jointly; then the three mountings are refined together with per-hold
+  joint deviations from the reference poses (prior SD ``pose_sd_deg``), which separates a
+  hold's pose error (shared down the chain) from the mountings.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+import olearm
+from olearm.anthropometry import SegmentLengths
+from olearm.arm_urdf import JOINT_NAMES, OLE_JOINTS, SENSOR_FRAMES
+from olearm.calibration import AccelCalibration, SubjectCalibration
+from olearm.calibration_io import AccelFitReport, CalibrationReport, HoldReport, OleFitReport
+from olearm.calibration_session import POSES, CalibrationSession, PoseHold
+from olearm.errors import CalibrationError, OlearmError
+from olearm.model import ArmModel
+from olearm.sensors.accel import AccelErrors
+from olearm.sensors.ole import OleSensor, ScaleFactorTable
+
+__all__ = [
+    "ACCEL_MODELS",
+    "OLE_FITS",
+    "REQUIRED_POSES",
+    "CalibrationReport",
+    "QualityLimits",
+    "calibrate",
+    "segment_lengths",
+]
+
+OLE_FITS = ("poly", "table")
+ACCEL_MODELS = ("symmetric", "diagonal")
+REQUIRED_POSES: dict[str, str] = {
+    "arm_hanging": "zero pose: every module's x axis up",
+    "shoulder_plane_0": "shoulder_plane OLE zero",
+    "elbow_flexion_0": "elbow_flexion OLE zero",
+    "wrist_flexion_0": "wrist_flexion OLE zero; forearm and hand z up",
+    "palm_up": "forearm and hand z down",
+    "elbow_90": "forearm and hand y down",
+    "arm_forward_rotated": "y up for every module",
+    "arm_overhead": "upper-arm x down",
+    "arm_backward": "upper-arm z down",
+}
+"""Poses a session must contain (or a pose with the same joint vector), and why."""
+
+NODE_STEP_DEG = 5.0
+"""Spacing of the eq. 3 table rows sampled from the polynomial OLE fit [deg]."""
+TRIM_S = 0.25
+"""Samples this close to either end of a hold are not used [s] (at most 20 % of the hold)."""
+MIN_SAMPLES = 10
+"""Fewest samples per node a hold must have."""
+GONIOMETER_SD_DEG = 1.0
+"""Assumed accuracy of a goniometer reading and of a fitted OLE angle in a hold [deg]."""
+HOLD_DIRECTION_SD_DEG = 0.7
+"""Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
+
+
+@dataclass(frozen=True)
+class QualityLimits:
+    """Limits beyond which a report item is flagged (not ok).
+
+    Attributes:
+        ole_rms_deg: RMS OLE residual at the holds [deg].
+        ole_hold_deg: OLE residual at any one hold [deg].
+        accel_norm_rms_mg: RMS of |f| - 1 g over the holds [mg].
+        accel_dir_rms_deg: RMS gravity-direction residual at the reference poses [deg].
+        hold_dir_deg: gravity-direction residual at any one hold and module [deg].
+        hold_adjust_deg: joint change from the reference pose at any one hold [deg].
+        bias_sd_mg: predicted SD of a fitted bias [mg].
+        mounting_sd_deg: predicted SD of the mounting rotation about any axis [deg].
+        still_accel_sd_mg: SD of an accelerometer axis within a hold [mg].
+        still_ole_sd_deg: SD of an OLE angle within a hold [deg].
+    """
+
+    ole_rms_deg: float = 2.0
+    ole_hold_deg: float = 4.0
+    accel_norm_rms_mg: float = 10.0
+    accel_dir_rms_deg: float = 8.0
+    hold_dir_deg: float = 20.0
+    hold_adjust_deg: float = 15.0
+    bias_sd_mg: float = 5.0
+    mounting_sd_deg: float = 1.5
+    still_accel_sd_mg: float = 60.0
+    still_ole_sd_deg: float = 2.0
+
+
+@dataclass(frozen=True)
+class _HoldData:
+    hold: PoseHold
+    n: np.ndarray
+    count_mean: np.ndarray
+    count_sd: np.ndarray
+    accel_mean_g: np.ndarray
+    accel_sd_g: np.ndarray
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")
+
+
+def _where(i: int, h: PoseHold) -> str:
+    return f"hold {i + 1} ({h.pose}, {h.t_start:g}-{h.t_end:g} s)"
+
+
+def segment_lengths(
+    height_m: float | None = None,
+    upper_arm_m: float | None = None,
+    forearm_m: float | None = None,
+    hand_m: float | None = None,
+) -> tuple[SegmentLengths, str]:
+    """Segment lengths from measurements or height, and how they were obtained.
+
+    Args:
+        height_m: standing height [m].
+        upper_arm_m: measured upper-arm length [m] (give with forearm_m).
+        forearm_m: measured forearm length [m].
+        hand_m: measured hand length [m].
+
+    Returns:
+        The lengths and "measured", "height" or "default".
+    """
+    if (upper_arm_m is None) != (forearm_m is None):
+        raise OlearmError("give both upper_arm_m and forearm_m, or neither")
+    if upper_arm_m is not None and forearm_m is not None:
+        lengths = SegmentLengths.measured(upper_arm_m, forearm_m, height_m=height_m, hand_m=hand_m)
+        return lengths, "measured"
+    if height_m is not None:
+        return SegmentLengths.from_height(height_m), "height"
+    return SegmentLengths(), "default"
+
+
+def _hold_data(session: CalibrationSession, trim_s: float) -> list[_HoldData]:
+    rec = session.recording
+    al = rec.aligned()
+    spec = rec.meta.device.accel
+    out = []
+    for i, h in enumerate(session.holds):
+        trim = min(trim_s, 0.2 * (h.t_end - h.t_start))
+        sel = (al.t >= h.t_start + trim) & (al.t <= h.t_end - trim)
+        n, cm, cs = np.zeros(3, int), np.zeros(3), np.zeros(3)
+        am, asd = np.zeros((3, 3)), np.zeros((3, 3))
+        for k in range(3):
+            ok = sel & al.present[:, k]
+            acc = al.accel[ok, k, :]
+            acc = acc[~np.any(spec.saturated(acc), axis=1)]
+            n[k] = min(int(ok.sum()), acc.shape[0])
+            if n[k] < MIN_SAMPLES:
+                raise CalibrationError(
+                    f"hold {i + 1} ({h.pose}, {h.t_start:g}-{h.t_end:g} s): {n[k]} usable samples "
+                    f"from node {k + 1}, need {MIN_SAMPLES} (is the hold inside the recording?)"
+                )
+            cm[k], cs[k] = al.encoder[ok, k].mean(), al.encoder[ok, k].std()
+            am[k], asd[k] = spec.counts_to_g(acc).mean(axis=0), spec.counts_to_g(acc).std(axis=0)
+        out.append(_HoldData(h, n, cm, cs, am, asd))
+    return out
+
+
+def _check_required(holds: tuple[PoseHold, ...]) -> None:
+    have = {POSES[h.pose].q_deg for h in holds}
+    missing = [p for p in REQUIRED_POSES if POSES[p].q_deg not in have]
+    if missing:
+        detail = "; ".join(f"'{p}' ({REQUIRED_POSES[p]})" for p in missing)
+        raise CalibrationError(f"session lacks required pose(s): {detail}")
+
+
+def _ole_rows(joint: str, data: list[_HoldData]) -> list[tuple[int, float, float, bool]]:
+    jq, k = JOINT_NAMES.index(joint), OLE_JOINTS.index(joint)
+    rows = []
+    for i, d in enumerate(data):
+        if joint in d.hold.goniometer_deg:
+            rows.append((i, float(d.hold.goniometer_deg[joint]), float(d.count_mean[k]), True))
+        elif POSES[d.hold.pose].ole_joint == joint:
+            rows.append((i, POSES[d.hold.pose].q_deg[jq], float(d.count_mean[k]), False))
+    return rows
+
+
+def _fit_ole(
+    joint: str, data: list[_HoldData], mm_per_count: float, method: str, degree: int
+) -> tuple[OleSensor, np.ndarray, list[int], str]:
+    rows = _ole_rows(joint, data)
+    idx = [r[0] for r in rows]
+    a_deg = np.array([r[1] for r in rows])
+    c = np.array([r[2] for r in rows])
+    distinct = np.round(_average_nodes(a_deg, c)[0], 1)
+    if distinct.size < 3:
+        raise CalibrationError(
+            f"{joint}: holds at only {distinct.size} distinct angle(s) {distinct.tolist()}°, need "
+            f"3 or more (hold its gestures, e.g. {', '.join(_gestures(joint)[:4])})"
+        )
+    a = np.deg2rad(a_deg)
+    res_m = mm_per_count * 1e-3
+    slope = float(np.polyfit(a, c, 1)[0])
+    if slope <= 0:
+        raise CalibrationError(
+            f"{joint}: encoder counts do not increase with the angle over the holds at "
+            f"{distinct.tolist()}° (slope {slope * res_m * 1e3:.2f} mm/rad): OLE reversed or "
+            "poses mislabelled"
+        )
+    radius = float(slope * res_m)
+    if method == "poly":
+        p = np.polynomial.Polynomial.fit(a, c, min(degree, distinct.size - 1))
+        dense = np.linspace(a.min(), a.max(), 1000)
+        bad = np.flatnonzero(p.deriv()(dense) <= 0)
+        if bad.size:
+            lo, hi = np.rad2deg(dense[bad[[0, -1]]])
+            raise CalibrationError(
+                f"{joint}: the displacement fitted through the holds decreases between "
+                f"{lo:.0f}° and {hi:.0f}° (not invertible); check the holds at "
+                f"{distinct.tolist()}°"
+            )
+        zero = float(p(0.0))
+        grid = np.arange(math.ceil(a_deg.min() / NODE_STEP_DEG), a_deg.max() / NODE_STEP_DEG)
+        grid = grid * NODE_STEP_DEG
+        grid = grid[(grid > a_deg.min() + 1.0) & (grid < a_deg.max() - 1.0)]
+        nodes = np.deg2rad(np.concatenate([[a_deg.min()], grid, [a_deg.max()]]))
+        dx = (p(nodes) - zero) * res_m
+    else:
+        nodes_deg, counts = _average_nodes(a_deg, c)
+        bad = np.flatnonzero(np.diff(counts) <= 0)
+        if bad.size:
+            i = int(bad[0])
+            raise CalibrationError(
+                f"{joint}: mean count does not increase from {nodes_deg[i]:.1f}° "
+                f"({counts[i]:.0f}) to {nodes_deg[i + 1]:.1f}° ({counts[i + 1]:.0f}): the "
+                "table would not be invertible; check those holds"
+            )
+        i = int(np.clip(np.searchsorted(nodes_deg, 0.0) - 1, 0, nodes_deg.size - 2))
+        frac = (0.0 - nodes_deg[i]) / (nodes_deg[i + 1] - nodes_deg[i])
+        zero = float(counts[i] + frac * (counts[i + 1] - counts[i]))  # extrapolates if needed
+        nodes = np.deg2rad(nodes_deg)
+        dx = (counts - zero) * res_m
+    try:
+        table = ScaleFactorTable(nodes, dx, radius)
+    except OlearmError as exc:
+        raise CalibrationError(f"{joint}: {exc} (holds at {distinct.tolist()}°)") from exc
+    sensor = OleSensor(radius, mm_per_count, zero, table)
+    resid = np.rad2deg(sensor.counts_to_angle(c, warn=False)) - a_deg
+    no_gonio = [data[r[0]].hold.pose for r in rows if not r[3]]
+    note = (
+        f"no goniometer reading for {len(no_gonio)} hold(s); nominal angle used" if no_gonio else ""
+    )
+    return sensor, resid, idx, note
+
+
+def _gestures(joint: str) -> list[str]:
+    return [n for n, p in POSES.items() if p.ole_joint == joint]
+
+
+def _average_nodes(a_deg: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(a_deg)
+    a_s, c_s = a_deg[order], c[order]
+    groups: list[list[int]] = [[0]]
+    for i in range(1, a_s.size):
+        if a_s[i] - a_s[groups[-1][0]] < 10.0:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return (
+        np.array([a_s[g].mean() for g in groups]),
+        np.array([c_s[g].mean() for g in groups]),
+    )
+
+
+def _kabsch(v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rotation R minimising sum |u_i - R v_i|² (Wahba's problem)."""
+    U, _, Vt = np.linalg.svd(u.T @ v)
+    d = np.sign(np.linalg.det(U @ Vt))
+    return np.asarray(U @ np.diag([1.0, 1.0, d]) @ Vt)
+
+
+_NAMES_DIAG = ("bias_x", "bias_y", "bias_z", "scale_x", "scale_y", "scale_z")
+_NAMES_SYM = (*_NAMES_DIAG, "k_xy", "k_xz", "k_yz")
+
+
+def _gain(p: np.ndarray, symmetric: bool) -> np.ndarray:
+    K = np.diag(p[3:6])
+    if symmetric:
+        K[0, 1] = K[1, 0] = p[6]
+        K[0, 2] = K[2, 0] = p[7]
+        K[1, 2] = K[2, 1] = p[8]
+    return K
+
+
+def _fit_module(frame: str, r: np.ndarray, u: np.ndarray, model: str) -> tuple[np.ndarray, ...]:
+    """Bias, gain K and mounting of one module; returns (b, K, R, bias SD [g])."""
+    sym = model == "symmetric"
+    n_k = 9 if sym else 6
+
+    def norm_resid(p: np.ndarray) -> np.ndarray:
+        return np.linalg.norm((r - p[:3]) / p[3:6], axis=1) - 1.0
+
+    a = least_squares(norm_resid, np.r_[np.zeros(3), np.ones(3)], method="lm")
+    v = (r - a.x[:3]) / a.x[3:6]
+    R0 = _kabsch(v / np.linalg.norm(v, axis=1, keepdims=True), u)
+    sig = np.array([0.003, math.radians(3.0)])
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        f = np.linalg.solve(_gain(p, sym), (r - p[:3]).T).T
+        nf = np.linalg.norm(f, axis=1)
+        d = (f / nf[:, None]) @ (R0 @ Rotation.from_rotvec(p[n_k:]).as_matrix()).T - u
+        return np.concatenate([(nf - 1.0) / sig[0], d.ravel() / sig[1]])
+
+    p = np.r_[a.x, np.zeros(n_k - 3)]
+    m = r.shape[0]
+    dof = max(3 * m - p.size, 1) / (3 * m)
+    for _ in range(4):  # reweight |f| and direction residuals by their observed spread
+        sol = least_squares(resid, p, method="lm")
+        p = sol.x
+        new = np.array(
+            [
+                max(_rms(sol.fun[:m] * sig[0]) / math.sqrt(dof), 5e-4),
+                max(_rms(sol.fun[m:] * sig[1]) * math.sqrt(1.5 / dof), 2e-3),
+            ]
+        )
+        if np.allclose(new, sig, rtol=0.05):
+            break
+        sig = new
+    sol = least_squares(resid, p, method="lm")
+    jtj = sol.jac.T @ sol.jac
+    w, V = np.linalg.eigh(jtj)
+    if w[0] <= 1e-9 * w[-1]:
+        names = (*(_NAMES_SYM if sym else _NAMES_DIAG), "mount_x", "mount_y", "mount_z")
+        raise CalibrationError(
+            f"{frame}: the holds do not determine {names[int(np.argmax(np.abs(V[:, 0])))]} "
+            "(its axes must be turned through gravity in several directions; see REQUIRED_POSES)"
+        )
+    sd = np.sqrt(np.diag(np.linalg.inv(jtj)))
+    R = R0 @ Rotation.from_rotvec(sol.x[n_k:]).as_matrix()
+    return sol.x[:3], _gain(sol.x, sym), R, sd[:3]
+
+
+def _gravity(arm: ArmModel, q: np.ndarray) -> np.ndarray:
+    """Unit specific force at rest per hold and module, R_world_sensorᵀ·e_z, (n, 3, 3)."""
+    return np.array([[T[2, :3] for T in arm.frame_placements(qi, SENSOR_FRAMES)] for qi in q])
+
+
+def _gravity_jac(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit gravity (3, 3) per module at q and its derivative (3, 3, nq) [1/rad]."""
+    m, d = arm.model, arm.data
+    pin.computeJointJacobians(m, d, q)
+    pin.updateFramePlacements(m, d)
+    u, du = np.empty((3, 3)), np.empty((3, 3, q.size))
+    for k, f in enumerate(SENSOR_FRAMES):
+        fid = arm.frame_id(f)
+        R = np.asarray(d.oMf[fid].rotation)
+        w = pin.getFrameJacobian(m, d, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:, :]
+        u[k] = R[2]
+        du[k] = R.T @ (_hat(np.array([0.0, 0.0, 1.0])) @ w)  # d(Rᵀe_z)/dq = Rᵀ [e_z]x ω
+    return u, du
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _right_jacobian(phi: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(phi))
+    K = _hat(phi)
+    if th < 1e-8:
+        return np.eye(3) - 0.5 * K
+    return np.eye(3) - (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
+
+
+def _bundle(
+    arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, v: np.ndarray, R0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mountings of all modules with per-hold joint deviations (prior SD q_sd).
+
+    Minimises Σ |R_k v_nk - u_k(q_n + Δq_n)|²/σ² + Σ (Δq_n/q_sd_n)² over the mountings
+    R_k = R0_k·exp(δ_k) and the deviations Δq_n (σ = HOLD_DIRECTION_SD_DEG).
+
+    Args:
+        arm: arm model.
+        q_ref: reference joint vectors (n, nq) [rad].
+        q_sd: their prior SDs (n, nq) [rad].
+        v: corrected unit gravity per hold in each true module frame (n, 3, 3).
+        R0: initial mountings (3, 3, 3).
+
+    Returns:
+        Mountings (3, 3, 3), their SD per axis (3, 3) [rad], joint deviations (n, nq) [rad].
+    """
+    n, nq = q_ref.shape
+    sig = math.radians(HOLD_DIRECTION_SD_DEG)
+
+    def mounts(p: np.ndarray) -> np.ndarray:
+        return np.einsum("kij,kjl->kil", R0, Rotation.from_rotvec(p[:9].reshape(3, 3)).as_matrix())
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        dq = p[9:].reshape(n, nq)
+        d = np.einsum("kij,nkj->nki", mounts(p), v) - _gravity(arm, q_ref + dq)
+        return np.concatenate([d.ravel() / sig, (dq / q_sd).ravel()])
+
+    def jac(p: np.ndarray) -> np.ndarray:
+        R = mounts(p)
+        Jr = [_right_jacobian(p[3 * k : 3 * k + 3]) for k in range(3)]
+        dq = p[9:].reshape(n, nq)
+        J = np.zeros((9 * n + nq * n, 9 + nq * n))
+        for i in range(n):
+            _, du = _gravity_jac(arm, q_ref[i] + dq[i])
+            for k in range(3):
+                rows = slice(9 * i + 3 * k, 9 * i + 3 * k + 3)
+                J[rows, 3 * k : 3 * k + 3] = -R[k] @ _hat(v[i, k]) @ Jr[k] / sig
+                J[rows, 9 + nq * i : 9 + nq * (i + 1)] = -du[k] / sig
+        J[9 * n :, 9:] = np.diag(1.0 / q_sd.ravel())
+        return J
+
+    sol = least_squares(resid, np.zeros(9 + nq * n), jac=jac, method="lm")
+    cov = np.linalg.solve(sol.jac.T @ sol.jac, np.eye(sol.x.size)[:, :9])  # priors: SPD
+    sd = np.sqrt(np.diag(cov[:9])).reshape(3, 3)
+    return mounts(sol.x), sd, sol.x[9:].reshape(n, nq)
+
+
+def _reference(
+    data: list[_HoldData], ole: dict[str, OleSensor], pose_sd_deg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reference joint vectors [rad] and prior SDs: goniometer, else fitted OLE, else nominal."""
+    q = np.array([d.hold.q_reference for d in data])
+    sd = np.full(q.shape, math.radians(pose_sd_deg))
+    for k, j in enumerate(OLE_JOINTS):
+        c = JOINT_NAMES.index(j)
+        sd[:, c] = math.radians(GONIOMETER_SD_DEG)
+        for i, d in enumerate(data):
+            if j not in d.hold.goniometer_deg:
+                q[i, c] = float(ole[j].counts_to_angle(d.count_mean[k], warn=False))
+    return q, sd
+
+
+def _ole_report(
+    joint: str,
+    sensor: OleSensor,
+    resid: np.ndarray,
+    idx: list[int],
+    holds: tuple[PoseHold, ...],
+    note: str,
+    lim: QualityLimits,
+) -> OleFitReport:
+    rms, worst = _rms(resid), float(np.max(np.abs(resid)))
+    warn = [note] if note else []
+    if rms > lim.ole_rms_deg:
+        warn.append(f"RMS residual {rms:.2f}° > {lim.ole_rms_deg:g}°")
+    for i, e in zip(idx, resid, strict=True):
+        if abs(e) > lim.ole_hold_deg:
+            warn.append(f"{_where(i, holds[i])}: residual {e:+.1f}°: wrong pose or reading?")
+    a = sensor.table.alpha_c if sensor.table is not None else np.zeros(2)
+    rng = (math.degrees(a[0]), math.degrees(a[-1]))
+    ok = rms <= lim.ole_rms_deg and worst <= lim.ole_hold_deg
+    return OleFitReport(
+        joint, len(idx), rng, sensor.radius_m, sensor.zero_count, tuple(resid.tolist()), rms,
+        worst, ok, tuple(warn),
+    )  # fmt: skip
+
+
+def _t3(x: np.ndarray) -> tuple[float, float, float]:
+    return (float(x[0]), float(x[1]), float(x[2]))
+
+
+def _accel_report(
+    frame: str,
+    cal: AccelCalibration,
+    norm_mg: np.ndarray,
+    dir_deg: np.ndarray,
+    bias_sd_mg: np.ndarray,
+    mount_sd_deg: np.ndarray,
+    lim: QualityLimits,
+) -> AccelFitReport:
+    rn, rd = _rms(norm_mg), _rms(dir_deg)
+    checks = [
+        (rn > lim.accel_norm_rms_mg, f"RMS |f|-1g {rn:.1f} mg > {lim.accel_norm_rms_mg:g} mg"),
+        (rd > lim.accel_dir_rms_deg, f"RMS direction {rd:.1f}° > {lim.accel_dir_rms_deg:g}°"),
+        (
+            np.max(bias_sd_mg) > lim.bias_sd_mg,
+            f"bias poorly determined (SD up to {np.max(bias_sd_mg):.1f} mg)",
+        ),
+        (
+            np.max(mount_sd_deg) > lim.mounting_sd_deg,
+            f"mounting poorly determined (SD up to {np.max(mount_sd_deg):.2f}°)",
+        ),
+    ]
+    warn = [msg for bad, msg in checks if bad]
+    rot = Rotation.from_matrix(cal.R_model_sensor).as_rotvec(degrees=True)
+    return AccelFitReport(
+        frame, int(norm_mg.size), _t3(cal.errors.bias_g), _t3(cal.errors.scale), _t3(rot), rn,
+        rd, float(np.max(dir_deg)), _t3(bias_sd_mg), _t3(mount_sd_deg), not warn, tuple(warn),
+    )  # fmt: skip
+
+
+def _hold_report(
+    i: int, d: _HoldData, dir_deg: np.ndarray, adjust_deg: float, ole: dict[str, OleSensor],
+    lim: QualityLimits,
+) -> HoldReport:  # fmt: skip
+    acc = np.max(d.accel_sd_g, axis=1) * 1e3
+    per_count = np.array([ole[j].mm_per_count * 1e-3 / ole[j].radius_m for j in OLE_JOINTS])
+    ole_sd = np.rad2deg(d.count_sd * per_count)
+    where = _where(i, d.hold)
+    warn = [
+        f"{where}: {f} moved (SD {acc[k]:.0f} mg)"
+        for k, f in enumerate(SENSOR_FRAMES)
+        if acc[k] > lim.still_accel_sd_mg
+    ]
+    warn += [
+        f"{where}: {j} moved (SD {ole_sd[k]:.1f}°)"
+        for k, j in enumerate(OLE_JOINTS)
+        if ole_sd[k] > lim.still_ole_sd_deg
+    ]
+    warn += [
+        f"{where}: {f} gravity {dir_deg[k]:.0f}° off the pose's: wrong pose?"
+        for k, f in enumerate(SENSOR_FRAMES)
+        if dir_deg[k] > lim.hold_dir_deg
+    ]
+    if adjust_deg > lim.hold_adjust_deg:
+        warn.append(f"{where}: fits only {adjust_deg:.0f}° away from the pose: wrong pose?")
+    return HoldReport(
+        i + 1, d.hold.pose, d.hold.t_start, d.hold.t_end, int(d.n.min()), _t3(acc),
+        _t3(ole_sd), _t3(dir_deg), adjust_deg, not warn, tuple(warn),
+    )  # fmt: skip
+
+
+def calibrate(
+    session: CalibrationSession,
+    *,
+    lengths: SegmentLengths | None = None,
+    ole_fit: str = "poly",
+    ole_degree: int = 3,
+    accel_model: str = "symmetric",
+    pose_sd_deg: float = 3.0,
+    trim_s: float = TRIM_S,
+    limits: QualityLimits | None = None,
+    provenance: Mapping[str, str] | None = None,
+) -> tuple[SubjectCalibration, CalibrationReport]:
+    """Fit a subject's calibration from a calibration session.
+
+    Args:
+        session: the session recording and its pose holds.
+        lengths: the subject's segment lengths [m] (see :func:`segment_lengths`); the
+            default 1.75 m body if None (reported as a warning).
+        ole_fit: "poly" (smooth polynomial through all holds) or "table" (one eq. 3 row per
+            gesture, repeated holds averaged).
+        ole_degree: polynomial degree of the "poly" fit.
+        accel_model: "symmetric" (bias and symmetric gain K) or "diagonal" (per-axis bias
+            and scale, M = I).
+        pose_sd_deg: how closely the subject is assumed to reach a nominal pose [deg].
+        trim_s: samples this close to the ends of a hold are left out [s].
+        limits: quality limits of the report.
+        provenance: extra provenance entries for the calibration.
+
+    Returns:
+        The calibration and its quality report.
+
+    Raises:
+        CalibrationError: a required pose is missing, too few holds for a joint, a
+            non-invertible OLE curve, an unobservable accelerometer parameter, or a hold
+            without data.
+    """
+    if ole_fit not in OLE_FITS:
+        raise OlearmError(f"ole_fit must be one of {OLE_FITS}, got {ole_fit!r}")
+    if accel_model not in ACCEL_MODELS:
+        raise OlearmError(f"accel_model must be one of {ACCEL_MODELS}, got {accel_model!r}")
+    if not (math.isfinite(pose_sd_deg) and pose_sd_deg > 0):
+        raise OlearmError(f"pose_sd_deg must be > 0, got {pose_sd_deg}")
+    lim = limits or QualityLimits()
+    rec = session.recording
+    _check_required(session.holds)
+    data = _hold_data(session, trim_s)
+    warnings = [] if lengths else ["segment lengths are defaults (1.75 m body)"]
+    ole: dict[str, OleSensor] = {}
+    ole_rep: dict[str, OleFitReport] = {}
+    for j in OLE_JOINTS:
+        mmpc = rec.meta.device.ole_mm_per_count
+        ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
+        ole_rep[j] = _ole_report(j, ole[j], resid, idx, session.holds, note, lim)
+    arm = ArmModel.default(rec.meta.side)
+    q_ref, q_sd = _reference(data, ole, pose_sd_deg)
+    u = _gravity(arm, q_ref)
+    r = np.array([d.accel_mean_g for d in data])
+    fits = [_fit_module(f, r[:, k], u[:, k], accel_model) for k, f in enumerate(SENSOR_FRAMES)]
+    v = np.stack([np.linalg.solve(K, (r[:, k] - b).T).T for k, (b, K, _, _) in enumerate(fits)], 1)
+    norm_mg = (np.linalg.norm(v, axis=2) - 1.0) * 1e3
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    R, mount_sd, dq = _bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
+    cos = np.clip(np.einsum("kij,nkj,nki->nk", R, v, u), -1.0, 1.0)
+    dir_deg = np.rad2deg(np.arccos(cos))
+    accel: dict[str, AccelCalibration] = {}
+    accel_rep: dict[str, AccelFitReport] = {}
+    for k, f in enumerate(SENSOR_FRAMES):
+        b, K, _, bias_sd = fits[k]
+        accel[f] = AccelCalibration(
+            AccelErrors(b, np.diag(K).copy(), K / np.diag(K)[:, None]), R[k]
+        )
+        accel_rep[f] = _accel_report(
+            f, accel[f], norm_mg[:, k], dir_deg[:, k], bias_sd * 1e3, np.rad2deg(mount_sd[k]), lim
+        )
+    adjust = np.rad2deg(np.max(np.abs(dq), axis=1))
+    holds = tuple(
+        _hold_report(i, d, dir_deg[i], float(adjust[i]), ole, lim) for i, d in enumerate(data)
+    )
+    prov = {
+        "kind": "fitted",
+        "session": session.recording_source,
+        "poses": session.poses_source,
+        "fitted_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "olearm_version": olearm.__version__,
+        "ole_fit": ole_fit if ole_fit == "table" else f"poly{ole_degree}",
+        "accel_model": accel_model,
+        **dict(provenance or {}),
+    }
+    cal = SubjectCalibration(ole, accel, lengths or SegmentLengths(), rec.meta.side, prov)
+    return cal, CalibrationReport(ole_rep, accel_rep, holds, tuple(warnings))

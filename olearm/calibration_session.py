@@ -1,0 +1,474 @@
+"""Calibration sessions: the pose library, pose-hold annotations and simulated sessions.
+
+A calibration session is a :class:`~olearm.recording.Recording` plus a list of
+:class:`PoseHold` intervals in which the subject holds a known pose of :data:`POSES`,
+read from a poses CSV (header ``t_start,t_end,pose`` or ``t_start,t_end,pose,joint,angle_deg``)::
+
+    # times on the recording's clock [s]; joint/angle_deg: a goniometer reading
+    t_start,t_end,pose,joint,angle_deg
+    0.0,2.0,elbow_flexion_0,elbow_flexion,1.2
+    3.5,5.5,palm_up,,
+
+Every pose is a full joint vector of the model (degrees, :data:`~olearm.arm_urdf.JOINT_NAMES`
+order); the subject is assumed to reach it within a few degrees, and a goniometer angle in the
+CSV overrides the nominal value of that joint. Rows with the same interval and pose are one
+hold (several goniometer readings). Blank lines and lines starting with ``#`` are ignored.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from olearm.arm_urdf import JOINT_NAMES, JOINTS
+from olearm.errors import FormatError, OlearmError
+from olearm.recording import DeviceConstants, Recording, atomic_write_text, read_recording
+from olearm.trajectory import JointTrajectory, min_jerk
+
+if TYPE_CHECKING:
+    from olearm.calibration import SubjectCalibration
+    from olearm.calibration_io import CalibrationReport
+    from olearm.simulate import SensorErrorModel, Simulation, Truth
+
+__all__ = [
+    "DEFAULT_SESSION",
+    "GESTURE_ANGLES_DEG",
+    "POSES",
+    "POSES_HEADER",
+    "CalibrationSession",
+    "Pose",
+    "PoseHold",
+    "fitted_calibration_for",
+    "parse_poses",
+    "read_poses",
+    "read_session",
+    "simulate_session",
+    "write_poses",
+]
+
+POSES_HEADER = ("t_start", "t_end", "pose", "joint", "angle_deg")
+GONIOMETER_MARGIN_DEG = 20.0
+"""A goniometer angle may exceed the model's joint limits by at most this much [deg]."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A named posture of the library.
+
+    Attributes:
+        name: pose name used in the poses CSV.
+        q_deg: nominal joint vector [deg], JOINT_NAMES order.
+        description: how the subject takes the pose.
+        ole_joint: the OLE joint this pose is a gesture of (None for static postures).
+    """
+
+    name: str
+    q_deg: tuple[float, ...]
+    description: str
+    ole_joint: str | None = None
+
+    @property
+    def q(self) -> np.ndarray:
+        """Nominal joint vector [rad]."""
+        return np.deg2rad(np.asarray(self.q_deg, float))
+
+
+GESTURE_ANGLES_DEG: dict[str, tuple[float, ...]] = {
+    "shoulder_plane": (-30.0, 0.0, 30.0, 60.0, 90.0, 120.0),
+    "elbow_flexion": (0.0, 30.0, 60.0, 90.0, 120.0, 150.0),
+    "wrist_flexion": (-60.0, -30.0, 0.0, 30.0, 60.0),
+}
+"""The paper's OLE gestures (§II-A: 0°, 30°, 60°, ...) per OLE joint [deg]."""
+
+_GESTURE_BASE = {
+    "shoulder_plane": ((0, 90, 0, 0, 0, 0, 0), "arm raised to horizontal, swung to plane {a}°"),
+    "elbow_flexion": ((0, 0, 0, 0, 0, 0, 0), "upper arm hanging, elbow flexed to {a}°"),
+    "wrist_flexion": ((0, 0, 0, 90, 80, 0, 0), "elbow 90°, palm down, wrist flexed to {a}°"),
+}
+_STATIC = {
+    "arm_hanging": ((0, 0, 0, 0, 0, 0, 0), "arm relaxed at the side, thumb forward (zero pose)"),
+    "arm_forward": ((90, 90, 0, 0, 0, 0, 0), "arm raised forward to horizontal, thumb up"),
+    "arm_abducted": ((0, 90, 0, 0, 0, 0, 0), "arm raised sideways to horizontal"),
+    "arm_overhead": ((90, 160, 0, 0, 0, 0, 0), "arm raised forward, near vertical"),
+    "arm_forward_rotated": ((90, 90, 60, 0, 0, 0, 0), "arm forward, rolled inward 60°"),
+    "arm_backward": ((90, -25, 0, 0, 0, 0, 0), "arm swung back 25° (extension), elbow straight"),
+    "arm_abducted_elbow_up": ((0, 90, -80, 90, 0, 0, 0), "arm sideways, elbow 90°, hand up"),
+    "elbow_90": ((0, 0, 0, 90, 0, 0, 0), "upper arm at the side, elbow 90°, thumb up"),
+    "palm_down": ((0, 0, 0, 90, 80, 0, 0), "elbow 90°, forearm pronated, palm down"),
+    "palm_up": ((0, 0, 0, 90, -80, 0, 0), "elbow 90°, forearm supinated, palm up"),
+    "wrist_flexed": ((0, 0, 0, 90, -80, 60, 0), "elbow 90°, palm up, wrist flexed 60°"),
+}
+
+
+def _gesture_name(joint: str, angle: float) -> str:
+    return f"{joint}_{angle:g}"
+
+
+def _library() -> dict[str, Pose]:
+    out: dict[str, Pose] = {}
+    for name, (q, text) in _STATIC.items():
+        out[name] = Pose(name, tuple(float(v) for v in q), text)
+    for joint, angles in GESTURE_ANGLES_DEG.items():
+        base, text = _GESTURE_BASE[joint]
+        for a in angles:
+            vec = [float(v) for v in base]
+            vec[JOINT_NAMES.index(joint)] = a
+            name = _gesture_name(joint, a)
+            out[name] = Pose(name, tuple(vec), text.format(a=f"{a:g}"), joint)
+    return out
+
+
+POSES: dict[str, Pose] = _library()
+"""The pose library: static postures for the accelerometers and the OLE gestures."""
+
+
+def _sweep(joint: str, order: Sequence[float]) -> list[str]:
+    return [_gesture_name(joint, a) for a in order]
+
+
+_STATIC_BLOCK = (
+    "palm_up",
+    "wrist_flexed",
+    "arm_forward_rotated",
+    "arm_overhead",
+    "arm_abducted_elbow_up",
+    "arm_backward",
+    "arm_hanging",
+)
+DEFAULT_SESSION: tuple[str, ...] = (
+    *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)),
+    *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)),
+    *_STATIC_BLOCK,
+    *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)),
+    *_STATIC_BLOCK,
+    *_STATIC_BLOCK,
+)
+"""The default session (52 holds, about 3 min): each OLE gesture twice, the static block 3 times."""
+
+
+@dataclass(frozen=True)
+class PoseHold:
+    """One annotated interval in which the subject holds a pose.
+
+    Attributes:
+        t_start: start of the hold on the recording's clock [s].
+        t_end: end of the hold [s].
+        pose: name of a pose in :data:`POSES`.
+        goniometer_deg: joint name -> reference angle measured by goniometer [deg].
+    """
+
+    t_start: float
+    t_end: float
+    pose: str
+    goniometer_deg: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.pose not in POSES:
+            raise OlearmError(f"unknown pose '{self.pose}'{_suggest(self.pose)}")
+        if not (math.isfinite(self.t_start) and math.isfinite(self.t_end)):
+            raise OlearmError(f"hold '{self.pose}': times must be finite")
+        if self.t_end <= self.t_start:
+            raise OlearmError(f"hold '{self.pose}': t_end must be after t_start")
+        for j, a in self.goniometer_deg.items():
+            if j not in JOINT_NAMES:
+                raise OlearmError(f"hold '{self.pose}': unknown joint '{j}'")
+            lo, hi = _goniometer_range(j)
+            if not (math.isfinite(a) and lo <= a <= hi):
+                raise OlearmError(f"hold '{self.pose}': {j} {a}° outside [{lo:g}, {hi:g}]°")
+        object.__setattr__(self, "goniometer_deg", dict(self.goniometer_deg))
+
+    @property
+    def q_reference(self) -> np.ndarray:
+        """Reference joint vector [rad]: the nominal pose with goniometer overrides."""
+        q = np.array(POSES[self.pose].q_deg, float)
+        for j, a in self.goniometer_deg.items():
+            q[JOINT_NAMES.index(j)] = a
+        return np.deg2rad(q)
+
+
+@dataclass(frozen=True)
+class CalibrationSession:
+    """A recording plus its pose holds.
+
+    Attributes:
+        recording: the raw recording of the session.
+        holds: the annotated holds, in time order.
+        recording_source: where the recording came from (file name), for provenance.
+        poses_source: where the annotations came from.
+    """
+
+    recording: Recording
+    holds: tuple[PoseHold, ...]
+    recording_source: str = ""
+    poses_source: str = ""
+
+
+def _goniometer_range(joint: str) -> tuple[float, float]:
+    spec = JOINTS[JOINT_NAMES.index(joint)]
+    m = GONIOMETER_MARGIN_DEG
+    return math.degrees(spec.lower) - m, math.degrees(spec.upper) + m
+
+
+def _suggest(name: str) -> str:
+    close = difflib.get_close_matches(name, list(POSES), n=3)
+    return (
+        f" (did you mean {', '.join(close)}?)"
+        if close
+        else " (see olearm.calibration_session.POSES)"
+    )
+
+
+def _float(text: str, source: str, line: int, name: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise FormatError(f"not a number: {text!r}", source=source, line=line, field=name) from None
+    if not math.isfinite(v):
+        raise FormatError(f"not finite: {text!r}", source=source, line=line, field=name)
+    return v
+
+
+def _parse_row(row: list[str], source: str, line: int) -> PoseHold:
+    cells = [c.strip() for c in row]
+    if len(cells) not in (3, 5):
+        raise FormatError(f"expected 3 or 5 fields, got {len(cells)}", source=source, line=line)
+    t0 = _float(cells[0], source, line, "t_start")
+    t1 = _float(cells[1], source, line, "t_end")
+    if t1 <= t0:
+        raise FormatError(f"t_end {t1} is not after t_start {t0}", source=source, line=line)
+    pose = cells[2]
+    if pose not in POSES:
+        raise FormatError(
+            f"unknown pose {pose!r}{_suggest(pose)}", source=source, line=line, field="pose"
+        )
+    gonio: dict[str, float] = {}
+    if len(cells) == 5 and (cells[3] or cells[4]):
+        joint = cells[3]
+        if joint not in JOINT_NAMES:
+            raise FormatError(
+                f"unknown joint {joint!r}; known: {', '.join(JOINT_NAMES)}",
+                source=source,
+                line=line,
+                field="joint",
+            )
+        angle = _float(cells[4], source, line, "angle_deg")
+        lo, hi = _goniometer_range(joint)
+        if not lo <= angle <= hi:
+            raise FormatError(
+                f"{angle:g}° is outside {joint}'s range [{lo:g}, {hi:g}]°",
+                source=source,
+                line=line,
+                field="angle_deg",
+            )
+        gonio[joint] = angle
+    return PoseHold(t0, t1, pose, gonio)
+
+
+def parse_poses(text: str, source: str = "poses") -> list[PoseHold]:
+    """Parse poses CSV text.
+
+    Args:
+        text: the file's text.
+        source: name used in error messages.
+
+    Returns:
+        The holds in time order.
+
+    Raises:
+        FormatError: naming the line (and field) of the first problem.
+    """
+    reader = csv.reader(io.StringIO(text, newline=""))
+    holds: list[PoseHold] = []
+    header_seen = False
+    try:
+        for row in reader:
+            line = reader.line_num
+            if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
+                continue
+            if not header_seen:
+                names = tuple(c.strip() for c in row)
+                if names not in (POSES_HEADER[:3], POSES_HEADER):
+                    raise FormatError(
+                        f"header must be {','.join(POSES_HEADER[:3])}[,joint,angle_deg], "
+                        f"got {','.join(row)!r}",
+                        source=source,
+                        line=line,
+                    )
+                header_seen = True
+                continue
+            hold = _parse_row(row, source, line)
+            prev = holds[-1] if holds else None
+            if prev and (prev.t_start, prev.t_end, prev.pose) == (
+                hold.t_start,
+                hold.t_end,
+                hold.pose,
+            ):
+                both = dict(prev.goniometer_deg)
+                for j, a in hold.goniometer_deg.items():
+                    if j in both:
+                        raise FormatError(
+                            f"second reading for {j} in one hold", source=source, line=line
+                        )
+                    both[j] = a
+                holds[-1] = PoseHold(prev.t_start, prev.t_end, prev.pose, both)
+            elif prev and hold.t_start < prev.t_end:
+                raise FormatError(
+                    f"hold starts at {hold.t_start} before the previous one ends ({prev.t_end})",
+                    source=source,
+                    line=line,
+                    field="t_start",
+                )
+            else:
+                holds.append(hold)
+    except csv.Error as exc:
+        raise FormatError(f"bad CSV: {exc}", source=source, line=reader.line_num) from None
+    if not header_seen:
+        raise FormatError("no header line", source=source, line=max(reader.line_num, 1))
+    return holds
+
+
+def read_poses(path: str | Path) -> list[PoseHold]:
+    """Read a poses CSV file (UTF-8); see :func:`parse_poses`."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise FormatError(f"cannot read: {exc.strerror}", source=str(p)) from exc
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise FormatError("not UTF-8 text", source=str(p), line=line) from None
+    return parse_poses(text, str(p))
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def write_poses(holds: Sequence[PoseHold], path: str | Path) -> None:
+    """Write holds as a poses CSV, atomically (floats by repr, so the round trip is exact)."""
+    lines = [
+        "# olearm calibration session poses: times [s] on the recording clock",
+        ",".join(POSES_HEADER),
+    ]
+    for h in holds:
+        head = f"{_fmt(h.t_start)},{_fmt(h.t_end)},{h.pose}"
+        if not h.goniometer_deg:
+            lines.append(f"{head},,")
+        for j, a in h.goniometer_deg.items():
+            lines.append(f"{head},{j},{_fmt(a)}")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def read_session(
+    recording_path: str | Path, poses_path: str | Path, *, allow_truncated: bool = False
+) -> CalibrationSession:
+    """Read a session recording CSV (with its sidecar) and its poses CSV."""
+    rec = read_recording(recording_path, allow_truncated=allow_truncated)
+    holds = read_poses(poses_path)
+    return CalibrationSession(rec, tuple(holds), str(recording_path), str(poses_path))
+
+
+def simulate_session(
+    calibration_true: SubjectCalibration,
+    *,
+    poses: Sequence[str] = DEFAULT_SESSION,
+    hold_s: float = 2.0,
+    move_s: float = 1.5,
+    seed: int | Sequence[int] | np.random.Generator = 0,
+    pose_sd_deg: float = 3.0,
+    goniometer_sd_deg: float = 1.0,
+    rate_hz: float = 100.0,
+    err: SensorErrorModel | None = None,
+    device: DeviceConstants | None = None,
+) -> tuple[Recording, list[PoseHold], Truth]:
+    """Simulate a calibration session of a subject with a known true calibration.
+
+    The subject moves between the poses with minimum-jerk transitions of ``move_s`` and holds
+    each for ``hold_s``; the actual pose of each hold is the nominal one plus N(0, pose_sd_deg)
+    per joint (clipped to the joint limits). Holds of an OLE gesture carry a goniometer reading
+    of that joint: the actual angle plus N(0, goniometer_sd_deg).
+
+    Args:
+        calibration_true: the subject's true calibration (as in its trials).
+        poses: pose names, in session order.
+        hold_s: duration of each hold [s].
+        move_s: duration of each transition [s].
+        seed: seed of every random draw.
+        pose_sd_deg: SD of the subject's pose error per joint and hold [deg].
+        goniometer_sd_deg: SD of the goniometer reading error [deg].
+        rate_hz: polling rate [Hz].
+        err: sensor error magnitudes (the simulator's defaults if None).
+        device: device constants (the defaults if None).
+
+    Returns:
+        The recording, its holds (annotated exactly at the hold intervals) and the truth.
+    """
+    from olearm.simulate import simulate_trajectory
+
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    if not poses:
+        raise OlearmError("a session needs at least one pose")
+    if hold_s <= 0 or move_s <= 0:
+        raise OlearmError("hold_s and move_s must be > 0 s")
+    lo = np.array([j.lower for j in JOINTS])
+    hi = np.array([j.upper for j in JOINTS])
+    times, via, holds = [], [], []
+    t = 0.0
+    for name in poses:
+        if name not in POSES:
+            raise OlearmError(f"unknown pose '{name}'{_suggest(name)}")
+        pose = POSES[name]
+        q = np.clip(pose.q + np.deg2rad(rng.normal(0.0, pose_sd_deg, len(JOINTS))), lo, hi)
+        times += [t, t + hold_s]
+        via += [q, q]
+        gonio = {}
+        if pose.ole_joint is not None:
+            actual = math.degrees(q[JOINT_NAMES.index(pose.ole_joint)])
+            gonio[pose.ole_joint] = actual + float(rng.normal(0.0, goniometer_sd_deg))
+        holds.append(PoseHold(t, t + hold_s, name, gonio))
+        t += hold_s + move_s
+    tt, q, qd, qdd = min_jerk(times, np.array(via), rate_hz)
+    traj = JointTrajectory(tt, q, qd, qdd, JOINT_NAMES, "calibration_session")
+    sim = simulate_trajectory(
+        traj,
+        calibration=calibration_true,
+        err=err,
+        seed=rng,
+        device=device,
+        trial="calibration_session",
+    )
+    return sim.recording, holds, sim.truth
+
+
+def fitted_calibration_for(
+    sim: Simulation, seed: int | Sequence[int] = 0, **session_kwargs: object
+) -> tuple[SubjectCalibration, CalibrationReport]:
+    """Simulate a calibration session for a simulation's subject and fit it.
+
+    The session sees the subject's true calibration (``sim.truth.calibration``); the segment
+    lengths are taken as measured (the true ones), as a session does not estimate them.
+
+    Args:
+        sim: a simulated trial.
+        seed: seed of the session.
+        **session_kwargs: passed to :func:`simulate_session`.
+
+    Returns:
+        The fitted calibration and its quality report.
+    """
+    from olearm.calibration_fit import calibrate
+
+    true = sim.truth.calibration
+    rec, holds, _ = simulate_session(true, seed=seed, **session_kwargs)  # type: ignore[arg-type]
+    session = CalibrationSession(rec, tuple(holds), "simulated", "simulated")
+    return calibrate(session, lengths=true.lengths)

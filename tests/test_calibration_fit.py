@@ -1,0 +1,162 @@
+"""Calibration fit: recovers a simulated subject's truth; refuses and flags bad sessions."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from olearm import CalibrationError
+from olearm.calibration import SubjectCalibration
+from olearm.calibration_fit import calibrate, segment_lengths
+from olearm.calibration_session import (
+    GESTURE_ANGLES_DEG,
+    CalibrationSession,
+    PoseHold,
+    simulate_session,
+)
+from olearm.errors import OlearmError
+from olearm.simulate import sample_subject
+
+
+@pytest.fixture(scope="module")
+def fitted() -> tuple[SubjectCalibration, SubjectCalibration, CalibrationSession, object]:
+    true, _ = sample_subject(np.random.default_rng(2024))
+    rec, holds, _truth = simulate_session(true, seed=7)
+    session = CalibrationSession(rec, tuple(holds), "sim.csv", "sim_poses.csv")
+    cal, report = calibrate(session, lengths=true.lengths)
+    return true, cal, session, report
+
+
+def _effective_mount(true: SubjectCalibration, frame: str) -> np.ndarray:
+    """True R_model_sensor with the rotation part of the cross-axis matrix folded in."""
+    a = true.accel[frame]
+    U, _, Vt = np.linalg.svd(a.errors.gain @ a.R_model_sensor.T)  # = P Q, Q = U Vt
+    return (U @ Vt).T
+
+
+def test_ole_error_at_held_out_angles_is_within_1_deg(fitted) -> None:
+    true, cal, _, report = fitted
+    for j, sensor in cal.ole.items():
+        assert sensor.table is not None
+        a = np.linspace(sensor.table.alpha_c[0], sensor.table.alpha_c[-1], 400)
+        gap = np.abs(np.rad2deg(a)[:, None] - np.array(GESTURE_ANGLES_DEG[j])[None, :])
+        a = a[gap.min(axis=1) > 5.0]  # between the calibration poses
+        t = true.ole[j]
+        counts = t.angle_to_displacement(a) * 1e3 / t.mm_per_count + t.zero_count
+        err = np.rad2deg(sensor.counts_to_angle(counts, warn=False) - a)
+        assert np.sqrt(np.mean(err**2)) <= 1.0, j
+        assert report.ole[j].ok
+
+
+def test_accelerometer_bias_scale_and_mounting_are_recovered(fitted) -> None:
+    true, cal, _, report = fitted
+    for f, a in cal.accel.items():
+        t = true.accel[f]
+        dR = _effective_mount(true, f).T @ a.R_model_sensor
+        assert np.rad2deg(Rotation.from_matrix(dR).magnitude()) <= 1.0, f
+        np.testing.assert_allclose(a.errors.bias_g, t.errors.bias_g, atol=0.005)  # 5 mg
+        G_true = t.errors.gain @ t.R_model_sensor.T
+        G_fit = a.errors.gain @ a.R_model_sensor.T
+        np.testing.assert_allclose(G_fit, G_true, atol=0.02)  # total gain incl. mounting
+        np.testing.assert_allclose(a.errors.scale, t.errors.scale, atol=0.003)
+        r = report.accel[f]
+        assert r.ok and r.rms_norm_mg < 2.0 and r.rms_direction_deg < 8.0
+
+
+def test_report_and_provenance(fitted) -> None:
+    true, cal, session, report = fitted
+    assert report.ok, report.all_warnings()
+    assert len(report.holds) == len(session.holds) and all(h.ok for h in report.holds)
+    assert cal.lengths == true.lengths and cal.side == true.side
+    assert cal.provenance["session"] == "sim.csv" and cal.provenance["kind"] == "fitted"
+    assert "olearm_version" in cal.provenance and "fitted_utc" in cal.provenance
+    text = report.format()
+    assert "quality: ok" in text and "elbow_flexion" in text and "hand_sensor" in text
+    d = report.to_dict()
+    assert d["ok"] is True and set(d["ole"]) == set(cal.ole)
+
+
+def _with_holds(session: CalibrationSession, holds: list[PoseHold]) -> CalibrationSession:
+    return dataclasses.replace(session, holds=tuple(holds))
+
+
+def test_missing_required_pose_is_named(fitted) -> None:
+    _, _, session, _ = fitted
+    holds = [h for h in session.holds if h.pose != "palm_up"]
+    with pytest.raises(CalibrationError, match="palm_up"):
+        calibrate(_with_holds(session, holds))
+
+
+def test_too_few_gesture_angles_names_the_joint(fitted) -> None:
+    _, _, session, _ = fitted
+    keep = {"wrist_flexion_0", "wrist_flexion_30"}
+    holds = [h for h in session.holds if not h.pose.startswith("wrist_flexion") or h.pose in keep]
+    with pytest.raises(CalibrationError, match=r"wrist_flexion: holds at only 2 distinct"):
+        calibrate(_with_holds(session, holds))
+
+
+def _swap_readings(session: CalibrationSession, a: str, b: str) -> list[PoseHold]:
+    """Label the holds of gesture a as b and vice versa (readings follow the labels)."""
+    ref = {h.pose: h.goniometer_deg for h in session.holds}
+    out = []
+    for h in session.holds:
+        if h.pose in (a, b):
+            other = b if h.pose == a else a
+            h = PoseHold(h.t_start, h.t_end, other, ref[other])
+        out.append(h)
+    return out
+
+
+def test_non_invertible_table_is_refused_naming_joint_and_angles(fitted) -> None:
+    _, _, session, _ = fitted
+    holds = _swap_readings(session, "elbow_flexion_60", "elbow_flexion_90")
+    with pytest.raises(CalibrationError, match=r"elbow_flexion: mean count does not increase"):
+        calibrate(_with_holds(session, holds), ole_fit="table")
+
+
+def test_mislabelled_holds_are_flagged(fitted) -> None:
+    _, _, session, _ = fitted
+    holds = list(session.holds)
+    k = next(i for i, h in enumerate(holds) if h.pose == "palm_up")
+    holds[k] = PoseHold(holds[k].t_start, holds[k].t_end, "wrist_flexion_0", {})
+    j = next(i for i, h in enumerate(holds) if h.pose == "elbow_flexion_120")
+    holds[j] = dataclasses.replace(holds[j], goniometer_deg={"elbow_flexion": 100.0})
+    _, report = calibrate(_with_holds(session, holds), lengths=None)
+    assert not report.ok
+    text = "\n".join(report.all_warnings())
+    assert f"hold {k + 1} (wrist_flexion_0" in text and "wrong pose" in text
+    assert f"hold {j + 1} (elbow_flexion_120" in text
+    assert "segment lengths are defaults" in text
+    assert not report.holds[k].ok and not report.ole["elbow_flexion"].ok
+
+
+def test_moving_subject_and_missing_data_are_reported(fitted) -> None:
+    _, _, session, _ = fitted
+    holds = list(session.holds)
+    h = holds[3]
+    holds[3] = PoseHold(h.t_end - 0.5, h.t_end + 1.3, h.pose, h.goniometer_deg)  # in a move
+    _, report = calibrate(_with_holds(session, holds))
+    assert "moved" in " ".join(report.holds[3].warnings) and not report.holds[3].ok
+    late = PoseHold(1e4, 1e4 + 2.0, "arm_hanging")
+    with pytest.raises(CalibrationError, match=r"hold 53 \(arm_hanging.*usable samples"):
+        calibrate(_with_holds(session, [*session.holds, late]))
+
+
+def test_options_are_validated(fitted) -> None:
+    _, _, session, _ = fitted
+    for kw in ({"ole_fit": "spline"}, {"accel_model": "full"}, {"pose_sd_deg": 0.0}):
+        with pytest.raises(OlearmError):
+            calibrate(session, **kw)
+
+
+def test_segment_lengths_from_height_or_measurements() -> None:
+    lengths, how = segment_lengths(height_m=1.80)
+    assert how == "height" and lengths.upper_arm == pytest.approx(0.186 * 1.80)
+    lengths, how = segment_lengths(upper_arm_m=0.31, forearm_m=0.26, height_m=1.70)
+    assert how == "measured" and (lengths.upper_arm, lengths.forearm) == (0.31, 0.26)
+    assert segment_lengths()[1] == "default"
+    with pytest.raises(OlearmError, match="both"):
+        segment_lengths(upper_arm_m=0.3)

@@ -1,0 +1,185 @@
+"""Calibration sessions: pose library, poses CSV (strict parser, property tests), simulation."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from olearm import FormatError, OlearmError
+from olearm.arm_urdf import JOINT_NAMES, JOINTS, OLE_JOINTS
+from olearm.calibration_fit import REQUIRED_POSES
+from olearm.calibration_session import (
+    DEFAULT_SESSION,
+    GESTURE_ANGLES_DEG,
+    POSES,
+    PoseHold,
+    parse_poses,
+    read_poses,
+    simulate_session,
+    write_poses,
+)
+from olearm.simulate import sample_subject
+
+HEADER = "t_start,t_end,pose,joint,angle_deg\n"
+
+
+def test_pose_library_is_within_the_joint_limits() -> None:
+    lo = np.rad2deg([j.lower for j in JOINTS])
+    hi = np.rad2deg([j.upper for j in JOINTS])
+    for p in POSES.values():
+        assert len(p.q_deg) == len(JOINT_NAMES), p.name
+        assert np.all(np.asarray(p.q_deg) >= lo) and np.all(np.asarray(p.q_deg) <= hi), p.name
+    for joint in OLE_JOINTS:
+        gestures = [p for p in POSES.values() if p.ole_joint == joint]
+        assert sorted(p.q_deg[JOINT_NAMES.index(joint)] for p in gestures) == sorted(
+            GESTURE_ANGLES_DEG[joint]
+        )
+        assert 0.0 in GESTURE_ANGLES_DEG[joint]
+    assert set(DEFAULT_SESSION) <= set(POSES)
+    assert set(REQUIRED_POSES) <= set(POSES)
+
+
+def test_goniometer_overrides_the_nominal_angle() -> None:
+    h = PoseHold(1.0, 3.0, "elbow_flexion_30", {"elbow_flexion": 33.0})
+    q = np.rad2deg(h.q_reference)
+    assert q[JOINT_NAMES.index("elbow_flexion")] == pytest.approx(33.0, abs=1e-12)
+    assert q[JOINT_NAMES.index("shoulder_elevation")] == 0.0
+
+
+def test_parse_good_file_merges_readings_of_one_hold() -> None:
+    text = (
+        "# comment\n\n"
+        + HEADER
+        + "0,2,elbow_flexion_30,elbow_flexion,31.5\n"
+        + "0,2,elbow_flexion_30,forearm_pronation,4\n"
+        + "3,5,palm_up,,\n"
+        + "6,8.5,arm_hanging\n"
+    )
+    holds = parse_poses(text)
+    assert [h.pose for h in holds] == ["elbow_flexion_30", "palm_up", "arm_hanging"]
+    assert holds[0].goniometer_deg == {"elbow_flexion": 31.5, "forearm_pronation": 4.0}
+    assert holds[2].t_end == 8.5 and holds[1].goniometer_deg == {}
+    assert parse_poses("t_start,t_end,pose\n1,2,palm_up\n")[0].pose == "palm_up"
+
+
+@pytest.mark.parametrize(
+    ("body", "line", "words"),
+    [
+        ("0,2,palm_upp,,\n", 2, ["palm_upp", "palm_up"]),
+        ("0,x,palm_up,,\n", 2, ["t_end", "not a number"]),
+        ("2,1,palm_up,,\n", 2, ["not after"]),
+        ("0,2,palm_up,elbow,3\n", 2, ["unknown joint 'elbow'"]),
+        ("0,2,palm_up,elbow_flexion,\n", 2, ["angle_deg"]),
+        ("0,2,palm_up,elbow_flexion,400\n", 2, ["outside", "elbow_flexion"]),
+        ("0,2,palm_up,elbow_flexion,nan\n", 2, ["not finite"]),
+        ("0,2,palm_up,,\n1,3,palm_up,,\n", 3, ["before the previous one ends"]),
+        (
+            "0,2,palm_up,,\n0,2,palm_up,elbow_flexion,3\n0,2,palm_up,elbow_flexion,4\n",
+            4,
+            ["second"],
+        ),
+        ("0,2\n", 2, ["3 or 5 fields"]),
+    ],
+)
+def test_parse_errors_name_line_and_problem(body: str, line: int, words: list[str]) -> None:
+    with pytest.raises(FormatError) as exc:
+        parse_poses(HEADER + body, "p.csv")
+    assert exc.value.line == line
+    assert exc.value.source == "p.csv"
+    for w in words:
+        assert w in str(exc.value)
+
+
+def test_header_is_required() -> None:
+    with pytest.raises(FormatError, match="header") as exc:
+        parse_poses("0,2,palm_up\n")
+    assert exc.value.line == 1
+    with pytest.raises(FormatError, match="no header") as exc:
+        parse_poses("# only a comment\n")
+    assert exc.value.line is not None
+
+
+def test_read_poses_refuses_non_utf8_with_line(tmp_path: Path) -> None:
+    p = tmp_path / "p.csv"
+    p.write_bytes(HEADER.encode() + b"0,2,palm_up,,\n1\xff,2,palm_up,,\n")
+    with pytest.raises(FormatError, match="UTF-8") as exc:
+        read_poses(p)
+    assert exc.value.line == 3
+    with pytest.raises(FormatError, match="cannot read"):
+        read_poses(tmp_path / "missing.csv")
+
+
+_CELLS = st.sampled_from(
+    ["0", "1.5", "2", "-1", "1e9", "nan", "inf", "", " ", "x", "palm_up", "elbow_flexion_30",
+     "arm_hanging", "elbow_flexion", "wrist_flexion", "#", '"', '"a,b"', "\x00", "é"]
+)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.one_of(
+        st.text(max_size=200),
+        st.lists(st.lists(_CELLS, max_size=6).map(",".join), max_size=8).map(
+            lambda rows: HEADER + "\n".join(rows)
+        ),
+        st.lists(st.lists(_CELLS, max_size=6).map(",".join), max_size=8).map(
+            lambda rows: "\r\n".join(["t_start,t_end,pose", *rows])
+        ),
+    )
+)
+def test_garbage_never_crashes_other_than_format_error_naming_the_line(text: str) -> None:
+    try:
+        holds = parse_poses(text)
+    except FormatError as exc:
+        assert isinstance(exc.line, int) and exc.line >= 1
+    else:
+        assert all(isinstance(h, PoseHold) for h in holds)
+        assert all(a.t_end <= b.t_start or a == b for a, b in itertools.pairwise(holds))
+
+
+_HOLD_STEP = st.tuples(
+    st.floats(0.0, 5.0, allow_nan=False),
+    st.floats(0.01, 5.0, allow_nan=False),
+    st.sampled_from(sorted(POSES)),
+    st.dictionaries(st.sampled_from(JOINT_NAMES), st.floats(-25.0, 55.0), max_size=3),
+)
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(st.lists(_HOLD_STEP, max_size=10))
+def test_poses_round_trip_is_exact(tmp_path: Path, steps: list) -> None:
+    holds, t = [], 0.0
+    for gap, dur, pose, gonio in steps:
+        t0 = t + gap
+        holds.append(PoseHold(t0, t0 + dur, pose, gonio))
+        t = t0 + dur
+    p = tmp_path / "poses.csv"
+    write_poses(holds, p)
+    assert read_poses(p) == holds
+
+
+def test_simulated_session_holds_and_goniometer() -> None:
+    true, _ = sample_subject(np.random.default_rng(3))
+    poses = ("arm_hanging", "elbow_flexion_60", "palm_up")
+    rec, holds, truth = simulate_session(true, poses=poses, hold_s=1.0, move_s=1.0, seed=4)
+    assert [h.pose for h in holds] == list(poses)
+    assert holds[1].t_start == pytest.approx(2.0) and holds[1].t_end == pytest.approx(3.0)
+    assert set(holds[1].goniometer_deg) == {"elbow_flexion"} and holds[0].goniometer_deg == {}
+    traj = truth.traj
+    mid = np.argmin(np.abs(traj.t - 2.5))
+    actual = math.degrees(traj.q[mid, JOINT_NAMES.index("elbow_flexion")])
+    assert abs(actual - 60.0) < 15.0  # pose error: N(0, 3°)
+    assert abs(holds[1].goniometer_deg["elbow_flexion"] - actual) < 5.0  # goniometer: N(0, 1°)
+    assert np.ptp(traj.q[(traj.t > 2.0) & (traj.t < 3.0)], axis=0).max() < 1e-9  # still
+    assert truth.calibration is true
+    assert rec.duration_s == pytest.approx(5.0, abs=0.01)
+    with pytest.raises(OlearmError, match="did you mean"):
+        simulate_session(true, poses=("palm_upp",))
