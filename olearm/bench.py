@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from olearm.calibration import SubjectCalibration
 from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.track import track_measurements
 from olearm.model import ArmModel
@@ -55,15 +56,27 @@ def score(
     method: str,
     config: EkfConfig | None = None,
     progress: bool = False,
+    calibrations: Sequence[SubjectCalibration] | None = None,
 ) -> dict[str, object]:
-    """Track each simulation with a method and pool its errors against truth."""
+    """Track each simulation with a method and pool its errors against truth.
+
+    Args:
+        sims: simulated recordings with their truth.
+        method: a method of :func:`olearm.track`.
+        config: EKF tuning.
+        progress: progress bar.
+        calibrations: one calibration per simulation to track with (e.g. fitted ones);
+            each subject's true calibration if None.
+    """
     sq: list[np.ndarray] = []
     dyn: list[np.ndarray] = []
     steps, elapsed = 0, 0.0
     joint_names: tuple[str, ...] = ()
     arms: dict[tuple[float, ...], ArmModel] = {}
-    for sim in tqdm(sims, disable=not progress, desc=method, unit="trial", leave=False):
-        cal = sim.truth.calibration
+    for k, sim in enumerate(
+        tqdm(sims, disable=not progress, desc=method, unit="trial", leave=False)
+    ):
+        cal = sim.truth.calibration if calibrations is None else calibrations[k]
         key = tuple(cal.lengths.as_dict().values())
         arm = arms.get(key) or arms.setdefault(key, ArmModel.default(cal.side, lengths=cal.lengths))
         meas = cal.apply(sim.recording)
@@ -91,6 +104,20 @@ def score(
     }
 
 
+def _fitted_calibrations(sims: Sequence[Simulation]) -> list[SubjectCalibration]:
+    """One fitted calibration per subject (a simulated session each), per simulation."""
+    from olearm.calibration_session import fitted_calibration_for
+
+    by_subject: dict[int, SubjectCalibration] = {}
+    out = []
+    for k, sim in enumerate(sims):
+        key = id(sim.truth.calibration)
+        if key not in by_subject:
+            by_subject[key] = fitted_calibration_for(sim, seed=[4242, k])[0]
+        out.append(by_subject[key])
+    return out
+
+
 def run_bench(
     *,
     quick: bool = False,
@@ -98,6 +125,7 @@ def run_bench(
     config: EkfConfig | None = None,
     progress: bool = False,
     extra: dict[str, Callable[[], list[Simulation]]] | None = None,
+    fitted: bool = True,
 ) -> dict[str, object]:
     """Run the benchmark.
 
@@ -107,6 +135,8 @@ def run_bench(
         config: EKF tuning.
         progress: progress bars.
         extra: additional named datasets.
+        fitted: also track with calibrations fitted from simulated calibration sessions
+            (one per subject), next to the true ones.
 
     Returns:
         ``{"datasets": {name: {"methods": {method: {...}}}}, ...}``.
@@ -127,6 +157,11 @@ def run_bench(
     for name, make in datasets.items():
         sims = make()
         res = {m: score(sims, m, config, progress) for m in methods}
+        if fitted:
+            cals = _fitted_calibrations(sims)
+            for m in ("ekf", "smoother"):
+                if m in methods:
+                    res[f"{m}_fitted_calibration"] = score(sims, m, config, progress, cals)
         if "ekf" in res and "ekf_naive" in res:
             fast, slow = res["ekf"]["steps_per_s"], res["ekf_naive"]["steps_per_s"]
             res["ekf"]["speedup_vs_naive"] = float(fast) / float(slow)  # type: ignore[arg-type]

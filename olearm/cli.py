@@ -118,9 +118,14 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from olearm.recording import read_recording
 
     rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
-    cal = None
+    cal = _load_calibration(args.calibration)
     steps = rec.aligned().t.size
-    est = track(rec, calibration=cal, method=args.method, progress=steps > 2000 and not args.quiet)
+    est = track(
+        rec,
+        calibration=cal,  # type: ignore[arg-type]
+        method=args.method,
+        progress=steps > 2000 and not args.quiet,
+    )
     out = Path(args.output)
     est.to_csv(out)
     msg = f"wrote {out}: {est.t.size} steps, method {args.method}"
@@ -225,6 +230,12 @@ def _cmd_live(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(argv: list[str]) -> int:
+    from olearm.calibration_cli import main as calibrate_main
+
+    return calibrate_main(argv)
+
+
 def _cmd_stats(argv: list[str]) -> int:
     from olearm.study import main as stats_main
 
@@ -257,6 +268,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("recording")
     t.add_argument("-o", "--output", required=True, help="angles CSV to write")
     t.add_argument("--method", default="ekf", choices=["ekf", "smoother", "paper", "ekf_naive"])
+    t.add_argument("--calibration", help="subject calibration JSON (olearm calibrate)")
     t.add_argument("--mot", help="also write an OpenSim .mot file")
     t.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -277,6 +289,7 @@ def _parser() -> argparse.ArgumentParser:
     lv.add_argument("--seed", type=int, default=2009)
     lv.set_defaults(func=_cmd_live)
     sub.add_parser("stats", help="the paper's statistics on a study folder", add_help=False)
+    sub.add_parser("calibrate", help="fit a subject calibration from a session", add_help=False)
     return p
 
 
@@ -289,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args_list and args_list[0] == "stats":
             return _cmd_stats(args_list[1:])
+        if args_list and args_list[0] == "calibrate":
+            return _cmd_calibrate(args_list[1:])
         args = _parser().parse_args(args_list)
         return int(args.func(args))
     except OlearmError as exc:
