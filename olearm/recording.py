@@ -347,7 +347,7 @@ def _assign_bins(t: np.ndarray, t0: float, dt: float, m: int) -> np.ndarray:
     return idx
 
 
-def _parse_rows(lines: Iterable[str], source: str) -> dict[int, list]:
+def _parse_rows(lines: Iterable[str], source: str, spec: AccelSpec) -> dict[int, list]:
     reader = csv.reader(lines)
     try:
         header = next(reader)
@@ -411,7 +411,6 @@ def _parse_rows(lines: Iterable[str], source: str) -> dict[int, list]:
                 line=lineno,
                 field="node",
             )
-        spec = AccelSpec()
         for name in ("x", "y", "z"):
             if not spec.min_count <= ints[name] <= spec.max_count:
                 raise FormatError(
@@ -468,18 +467,18 @@ def read_recording(
             )
         warnings.warn(f"{p}: dropped truncated final line {len(lines)}", stacklevel=2)
         lines = lines[:-1]
-    per_node = _parse_rows(lines, str(p))
+    side = p.with_suffix(".json")
+    if meta is None and side.exists():
+        meta = RecordingMeta.from_json(side.read_text(), str(side))
+    spec = meta.device.accel if meta is not None else AccelSpec()
+    per_node = _parse_rows(lines, str(p), spec)
     if meta is None:
-        side = p.with_suffix(".json")
-        if side.exists():
-            meta = RecordingMeta.from_json(side.read_text(), str(side))
-        else:
-            meta = _infer_meta(per_node)
-            warnings.warn(
-                f"{p}: no sidecar {side.name}; rate inferred as {meta.rate_hz:g} Hz, "
-                "default device constants",
-                stacklevel=2,
-            )
+        meta = _infer_meta(per_node)
+        warnings.warn(
+            f"{p}: no sidecar {side.name}; rate inferred as {meta.rate_hz:g} Hz, "
+            "default device constants",
+            stacklevel=2,
+        )
     streams = {}
     for node, rows in per_node.items():
         arr = np.array(rows, dtype=float).reshape(-1, 5)

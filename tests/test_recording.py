@@ -180,3 +180,16 @@ def test_jittered_replies_keep_their_cycles() -> None:
     al = rec.aligned()
     assert al.present.all() and al.duplicates == 0
     np.testing.assert_array_equal(al.encoder[:, 0], np.arange(m))
+
+
+def test_accelerometer_range_follows_the_sidecar_device(tmp_path: Path) -> None:
+    from olearm.recording import DeviceConstants
+
+    p = tmp_path / "r.csv"
+    p.write_text(",".join(HEADER) + "\n0.0,D,shoulder,1,0,4096,0,0\n")
+    with pytest.raises(FormatError, match="outside"):
+        read_recording(p, meta=RecordingMeta())
+    meta14 = RecordingMeta(device=DeviceConstants(accel_counts_per_g=4096.0, accel_bits=14))
+    (tmp_path / "r.json").write_text(meta14.to_json())
+    rec = read_recording(p)
+    assert rec.streams[1].accel[0, 0] == 4096
