@@ -1,0 +1,108 @@
+"""The olearm command line, end to end on files, and the README's promises."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from olearm.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_opens_with_the_two_setup_commands() -> None:
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```\n(.*?)```", text, re.S)
+    assert block is not None
+    assert block.group(1).splitlines() == [
+        'pip install -e ".[dev]" && olearm demo',
+        'pip install -e ".[dev]" && pytest',
+    ]
+    for placeholder in ("BENCH_TABLE", "LIVE_NUMBERS", "STATS_TABLE"):
+        assert placeholder not in text
+
+
+def test_demo_prints_the_accuracy_table(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo"]) == 0
+    out = capsys.readouterr().out
+    for word in ("paper_protocol", "ue_adl", "ekf", "smoother", "paper", "UE_ADLdatabase"):
+        assert word in out
+    rows = [
+        ln
+        for ln in out.splitlines()
+        if ln.startswith(("paper_protocol", "ue_adl")) and ":" not in ln
+    ]
+    assert len(rows) == 6
+    ekf_mean = float(rows[0].split()[-3])
+    paper_mean = float(rows[2].split()[-3])
+    assert ekf_mean < paper_mean
+
+
+def test_simulate_track_and_exports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = tmp_path / "rec.csv"
+    assert main(["simulate", "protocol", "--subject", "2", "--trial", "3", "-o", str(rec)]) == 0
+    assert rec.exists() and rec.with_suffix(".json").exists()
+    truth = tmp_path / "rec.truth.csv"
+    assert truth.read_text().startswith("t,shoulder_plane_deg")
+    out = tmp_path / "angles.csv"
+    mot = tmp_path / "angles.mot"
+    assert main(["track", str(rec), "-o", str(out), "--mot", str(mot), "--quiet"]) == 0
+    head = out.read_text().splitlines()[0].split(",")
+    assert head[0] == "t" and head[1] == "shoulder_plane_deg" and head[-1] == "wrist_deviation_sd_deg"
+    assert "endheader" in mot.read_text()
+
+
+def test_track_refuses_bad_input_with_exit_code_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,type,location,node,encoder,x,y,z\n0.0,D,wrist,1,0,0,0,0\n")
+    assert main(["track", str(bad), "-o", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "line 2" in err and "node" in err
+    assert not (tmp_path / "x.csv").exists()
+    assert main(["track", str(tmp_path / "missing.csv"), "-o", str(tmp_path / "x.csv")]) == 2
+
+
+def test_simulated_study_and_stats_with_validity(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    study = tmp_path / "study"
+    args = ["simulate", "study", "-o", str(study), "--subjects", "2", "--trials", "2"]
+    assert main([*args, "--methods", "ekf", "--quiet"]) == 0
+    capsys.readouterr()
+    stats = ["stats", str(study / "ekf"), "--reference", str(study / "truth"), "--json"]
+    assert main([*stats, "--repeats", "3"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["validity"]["elbow_flexion"]["rmse_deg"] < 3.0
+    assert 0.9 < d["validity"]["elbow_flexion"]["r"] <= 1.0
+
+
+def test_bench_quick_writes_the_json_contract(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--json", "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    for ds in ("paper_protocol", "ue_adl"):
+        methods = d["datasets"][ds]["methods"]
+        for m in ("ekf", "smoother", "paper", "ekf_naive"):
+            r = methods[m]
+            assert set(r["rmse_deg"]) >= {"shoulder_plane", "wrist_deviation"}
+            for key in ("rmse_deg_mean", "rmse_deg_dynamic_mean", "steps_per_s"):
+                assert np.isfinite(r[key])
+        assert methods["ekf"]["speedup_vs_naive"] > 1.0
+        assert "ekf_fitted_calibration" in methods
+
+
+def test_live_simulated(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = tmp_path / "live" / "rec.csv"
+    assert main(["live", "--simulate", "--duration", "1", "-o", str(rec)]) == 0
+    out = capsys.readouterr().out
+    assert "cycles" in out and rec.exists()
+    assert rec.with_suffix(".angles.csv").exists()
+    assert main(["live"]) == 2
