@@ -1,0 +1,173 @@
+"""The accelerometer part of the calibration fit: bias and gain per module, mounting
+rotation by Wahba/Kabsch, and the joint refinement of the three mountings with per-hold pose
+deviations (see :mod:`olearm.calibration_fit`, which uses these).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.errors import CalibrationError
+from olearm.model import ArmModel
+
+HOLD_DIRECTION_SD_DEG = 0.7
+"""Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")
+
+
+def _kabsch(v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rotation R minimising sum |u_i - R v_i|² (Wahba's problem)."""
+    U, _, Vt = np.linalg.svd(u.T @ v)
+    d = np.sign(np.linalg.det(U @ Vt))
+    return np.asarray(U @ np.diag([1.0, 1.0, d]) @ Vt)
+
+
+_NAMES_DIAG = ("bias_x", "bias_y", "bias_z", "scale_x", "scale_y", "scale_z")
+_NAMES_SYM = (*_NAMES_DIAG, "k_xy", "k_xz", "k_yz")
+
+
+def _gain(p: np.ndarray, symmetric: bool) -> np.ndarray:
+    K = np.diag(p[3:6])
+    if symmetric:
+        K[0, 1] = K[1, 0] = p[6]
+        K[0, 2] = K[2, 0] = p[7]
+        K[1, 2] = K[2, 1] = p[8]
+    return K
+
+
+def _fit_module(frame: str, r: np.ndarray, u: np.ndarray, model: str) -> tuple[np.ndarray, ...]:
+    """Bias, gain K and mounting of one module; returns (b, K, R, bias SD [g])."""
+    sym = model == "symmetric"
+    n_k = 9 if sym else 6
+
+    def norm_resid(p: np.ndarray) -> np.ndarray:
+        return np.linalg.norm((r - p[:3]) / p[3:6], axis=1) - 1.0
+
+    a = least_squares(norm_resid, np.r_[np.zeros(3), np.ones(3)], method="lm")
+    v = (r - a.x[:3]) / a.x[3:6]
+    R0 = _kabsch(v / np.linalg.norm(v, axis=1, keepdims=True), u)
+    sig = np.array([0.003, math.radians(3.0)])
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        f = np.linalg.solve(_gain(p, sym), (r - p[:3]).T).T
+        nf = np.linalg.norm(f, axis=1)
+        d = (f / nf[:, None]) @ (R0 @ Rotation.from_rotvec(p[n_k:]).as_matrix()).T - u
+        return np.concatenate([(nf - 1.0) / sig[0], d.ravel() / sig[1]])
+
+    p = np.r_[a.x, np.zeros(n_k - 3)]
+    m = r.shape[0]
+    dof = max(3 * m - p.size, 1) / (3 * m)
+    for _ in range(4):  # reweight |f| and direction residuals by their observed spread
+        sol = least_squares(resid, p, method="lm")
+        p = sol.x
+        new = np.array(
+            [
+                max(_rms(sol.fun[:m] * sig[0]) / math.sqrt(dof), 5e-4),
+                max(_rms(sol.fun[m:] * sig[1]) * math.sqrt(1.5 / dof), 2e-3),
+            ]
+        )
+        if np.allclose(new, sig, rtol=0.05):
+            break
+        sig = new
+    sol = least_squares(resid, p, method="lm")
+    jtj = sol.jac.T @ sol.jac
+    w, V = np.linalg.eigh(jtj)
+    if w[0] <= 1e-9 * w[-1]:
+        names = (*(_NAMES_SYM if sym else _NAMES_DIAG), "mount_x", "mount_y", "mount_z")
+        raise CalibrationError(
+            f"{frame}: the holds do not determine {names[int(np.argmax(np.abs(V[:, 0])))]} "
+            "(its axes must be turned through gravity in several directions; see REQUIRED_POSES)"
+        )
+    sd = np.sqrt(np.diag(np.linalg.inv(jtj)))
+    R = R0 @ Rotation.from_rotvec(sol.x[n_k:]).as_matrix()
+    return sol.x[:3], _gain(sol.x, sym), R, sd[:3]
+
+
+def _gravity(arm: ArmModel, q: np.ndarray) -> np.ndarray:
+    """Unit specific force at rest per hold and module, R_world_sensorᵀ·e_z, (n, 3, 3)."""
+    return np.array([[T[2, :3] for T in arm.frame_placements(qi, SENSOR_FRAMES)] for qi in q])
+
+
+def _gravity_jac(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit gravity (3, 3) per module at q and its derivative (3, 3, nq) [1/rad]."""
+    m, d = arm.model, arm.data
+    pin.computeJointJacobians(m, d, q)
+    pin.updateFramePlacements(m, d)
+    u, du = np.empty((3, 3)), np.empty((3, 3, q.size))
+    for k, f in enumerate(SENSOR_FRAMES):
+        fid = arm.frame_id(f)
+        R = np.asarray(d.oMf[fid].rotation)
+        w = pin.getFrameJacobian(m, d, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:, :]
+        u[k] = R[2]
+        du[k] = R.T @ (_hat(np.array([0.0, 0.0, 1.0])) @ w)  # d(Rᵀe_z)/dq = Rᵀ [e_z]x ω
+    return u, du
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _right_jacobian(phi: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(phi))
+    K = _hat(phi)
+    if th < 1e-8:
+        return np.eye(3) - 0.5 * K
+    return np.eye(3) - (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
+
+
+def _bundle(
+    arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, v: np.ndarray, R0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mountings of all modules with per-hold joint deviations (prior SD q_sd).
+
+    Minimises Σ |R_k v_nk - u_k(q_n + Δq_n)|²/σ² + Σ (Δq_n/q_sd_n)² over the mountings
+    R_k = R0_k·exp(δ_k) and the deviations Δq_n (σ = HOLD_DIRECTION_SD_DEG).
+
+    Args:
+        arm: arm model.
+        q_ref: reference joint vectors (n, nq) [rad].
+        q_sd: their prior SDs (n, nq) [rad].
+        v: corrected unit gravity per hold in each true module frame (n, 3, 3).
+        R0: initial mountings (3, 3, 3).
+
+    Returns:
+        Mountings (3, 3, 3), their SD per axis (3, 3) [rad], joint deviations (n, nq) [rad].
+    """
+    n, nq = q_ref.shape
+    sig = math.radians(HOLD_DIRECTION_SD_DEG)
+
+    def mounts(p: np.ndarray) -> np.ndarray:
+        return np.einsum("kij,kjl->kil", R0, Rotation.from_rotvec(p[:9].reshape(3, 3)).as_matrix())
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        dq = p[9:].reshape(n, nq)
+        d = np.einsum("kij,nkj->nki", mounts(p), v) - _gravity(arm, q_ref + dq)
+        return np.concatenate([d.ravel() / sig, (dq / q_sd).ravel()])
+
+    def jac(p: np.ndarray) -> np.ndarray:
+        R = mounts(p)
+        Jr = [_right_jacobian(p[3 * k : 3 * k + 3]) for k in range(3)]
+        dq = p[9:].reshape(n, nq)
+        J = np.zeros((9 * n + nq * n, 9 + nq * n))
+        for i in range(n):
+            _, du = _gravity_jac(arm, q_ref[i] + dq[i])
+            for k in range(3):
+                rows = slice(9 * i + 3 * k, 9 * i + 3 * k + 3)
+                J[rows, 3 * k : 3 * k + 3] = -R[k] @ _hat(v[i, k]) @ Jr[k] / sig
+                J[rows, 9 + nq * i : 9 + nq * (i + 1)] = -du[k] / sig
+        J[9 * n :, 9:] = np.diag(1.0 / q_sd.ravel())
+        return J
+
+    sol = least_squares(resid, np.zeros(9 + nq * n), jac=jac, method="lm")
+    cov = np.linalg.solve(sol.jac.T @ sol.jac, np.eye(sol.x.size)[:, :9])  # priors: SPD
+    sd = np.sqrt(np.diag(cov[:9])).reshape(3, 3)
+    return mounts(sol.x), sd, sol.x[9:].reshape(n, nq)
