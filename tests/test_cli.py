@@ -106,3 +106,18 @@ def test_live_simulated(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "cycles" in out and rec.exists()
     assert rec.with_suffix(".angles.csv").exists()
     assert main(["live"]) == 2
+
+
+def test_public_api_is_importable_and_lazy() -> None:
+    import subprocess
+    import sys
+
+    import olearm
+
+    for name in olearm.__all__:
+        assert getattr(olearm, name) is not None
+    code = "import sys, olearm; print('numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    with pytest.raises(AttributeError):
+        olearm.no_such_thing  # noqa: B018
