@@ -141,9 +141,12 @@ def _cmd_track(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from olearm.arm_urdf import JOINT_NAMES
-    from olearm.bench import run_bench
+    from olearm.bench import BENCH_METHODS, run_bench
 
-    res = run_bench(quick=args.quick, progress=not args.json)
+    methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
+    res = run_bench(
+        quick=args.quick, progress=not args.json, methods=methods, fitted=not args.no_fitted
+    )
     text = json.dumps(res, indent=2)
     if args.output:
         from olearm.recording import atomic_write_text
@@ -277,6 +280,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--quick", action="store_true", help="tiny datasets (smoke test)")
     b.add_argument("-o", "--output", help="also write the JSON here")
+    b.add_argument("--methods", help="comma-separated subset of ekf,smoother,paper,ekf_naive")
+    b.add_argument(
+        "--no-fitted", action="store_true", help="skip tracking with fitted calibrations"
+    )
     b.set_defaults(func=_cmd_bench)
     lv = sub.add_parser("live", help="track live from the sensor network")
     lv.add_argument("--port", help="serial device of the RF station, e.g. /dev/ttyUSB0")
