@@ -8,8 +8,12 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from olearm.errors import OlearmError
+
+if TYPE_CHECKING:
+    from olearm.calibration import SubjectCalibration
 
 __all__ = ["main"]
 
@@ -52,6 +56,23 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     }
     print()
     print(_table(results, JOINT_NAMES))
+    if args.out:
+        from olearm.estimation.track import track_measurements
+        from olearm.model import ArmModel
+        from olearm.viz import write_demo_outputs
+
+        items = []
+        for name, s in sims.items():
+            sim = s[0]
+            cal = sim.truth.calibration
+            arm = ArmModel.default(cal.side, lengths=cal.lengths)
+            meas = cal.apply(sim.recording)
+            ests = {m: track_measurements(meas, arm, m) for m in ("ekf", "smoother", "paper")}
+            items.append((name, sim, ests))
+        paths = write_demo_outputs(args.out, items)
+        print(f"\nwrote {len(paths)} files to {args.out}:")
+        for path in paths:
+            print(f"  {path}")
     print("\n'paper' is the paper's eq. 4 + eqs. 6-11 method; 'dyn.mean' is the RMSE while the")
     print("hand moves faster than 0.2 m/s. Data: UE_ADLdatabase by Mia Huang (MIT licence).")
     return 0
@@ -120,12 +141,26 @@ def _cmd_track(args: argparse.Namespace) -> int:
     rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
     cal = _load_calibration(args.calibration)
     steps = rec.aligned().t.size
-    est = track(
-        rec,
-        calibration=cal,  # type: ignore[arg-type]
-        method=args.method,
-        progress=steps > 2000 and not args.quiet,
-    )
+    if args.view:
+        from olearm.calibration import SubjectCalibration
+        from olearm.estimation.track import track_measurements
+        from olearm.model import ArmModel
+        from olearm.viz import LiveViewer
+
+        c = cal or SubjectCalibration.nominal(side=rec.meta.side, device=rec.meta.device)
+        assert isinstance(c, SubjectCalibration)
+        arm = ArmModel.default(c.side, lengths=c.lengths)
+        meas = c.apply(rec)
+        with LiveViewer(arm, pace=True) as viewer:
+            print(f"viewer: {viewer.url}")
+            est = track_measurements(meas, arm, args.method, on_step=viewer.step_callback(meas.t))
+    else:
+        est = track(
+            rec,
+            calibration=cal,
+            method=args.method,
+            progress=steps > 2000 and not args.quiet,
+        )
     out = Path(args.output)
     est.to_csv(out)
     msg = f"wrote {out}: {est.t.size} steps, method {args.method}"
@@ -161,7 +196,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_calibration(path: str | None) -> object:
+def _load_calibration(path: str | None) -> SubjectCalibration | None:
     if not path:
         return None
     from olearm.calibration_io import load_calibration
@@ -192,12 +227,16 @@ def _cmd_live(args: argparse.Namespace) -> int:
             raise OlearmError("give --port (the RF station's serial device) or --simulate")
         if not args.calibration:
             raise OlearmError("live tracking of real hardware needs --calibration subject.json")
-        cal = _load_calibration(args.calibration)
+        loaded = _load_calibration(args.calibration)
+        assert loaded is not None
+        cal = loaded
     viewer = None
     if args.view:
+        from olearm.model import ArmModel
         from olearm.viz import LiveViewer
 
-        viewer = LiveViewer()
+        viewer = LiveViewer(ArmModel.default(cal.side, lengths=cal.lengths))
+        print(f"viewer: {viewer.url}")
     angles = Path(args.output).with_suffix(".angles.csv") if args.output else None
 
     def viewer_callback(est: object) -> None:
@@ -210,17 +249,21 @@ def _cmd_live(args: argparse.Namespace) -> int:
         "Hz",
         "(simulated network)" if args.simulate else f"on {args.port}",
     )
-    res = run_live(
-        calibration=cal,  # type: ignore[arg-type]
-        port=args.port,
-        simulate=args.simulate,
-        rate_hz=args.rate,
-        duration_s=args.duration,
-        recording_path=args.output,
-        angles_path=angles,
-        on_estimate=viewer_callback,
-        sim_counts=counts,
-    )
+    try:
+        res = run_live(
+            calibration=cal,
+            port=args.port,
+            simulate=args.simulate,
+            rate_hz=args.rate,
+            duration_s=args.duration,
+            recording_path=args.output,
+            angles_path=angles,
+            on_estimate=viewer_callback,
+            sim_counts=counts,
+        )
+    finally:
+        if viewer is not None:
+            viewer.close()
     link = res["link"]
     assert isinstance(link, dict)
     lat = res["latency_ms_node_sample_to_estimate"] or res["latency_ms_receipt_to_estimate"]
@@ -250,6 +293,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="simulate, track with every method, print the accuracy table")
     d.add_argument("--seed", type=int, default=2009)
+    d.add_argument("--out", help="also write the animated HTML and the figures into this folder")
     d.set_defaults(func=_cmd_demo)
     s = sub.add_parser("simulate", help="write a simulated recording (and its truth)")
     s.add_argument(
@@ -275,6 +319,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--mot", help="also write an OpenSim .mot file")
     t.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--view", action="store_true", help="show the arm in meshcat as it is tracked")
     t.set_defaults(func=_cmd_track)
     b = sub.add_parser("bench", help="accuracy and speed benchmark")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -297,6 +342,7 @@ def _parser() -> argparse.ArgumentParser:
     lv.set_defaults(func=_cmd_live)
     sub.add_parser("stats", help="the paper's statistics on a study folder", add_help=False)
     sub.add_parser("calibrate", help="fit a subject calibration from a session", add_help=False)
+    sub.add_parser("view", help="show angles (CSV) in meshcat, or export HTML", add_help=False)
     return p
 
 
@@ -311,6 +357,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_stats(args_list[1:])
         if args_list and args_list[0] == "calibrate":
             return _cmd_calibrate(args_list[1:])
+        if args_list and args_list[0] == "view":
+            from olearm.viz.cli import main_view
+
+            return main_view(args_list[1:])
         args = _parser().parse_args(args_list)
         return int(args.func(args))
     except OlearmError as exc:

@@ -83,6 +83,7 @@ class LiveTracker:
         self.arm = arm or ArmModel.default(calibration.side, lengths=calibration.lengths)
         self.dt = 1.0 / rate_hz
         self.tracker = EkfTracker(self.arm, config, self.dt)
+        self.tracker.warm_up()
         self.device = device or DeviceConstants()
         self.clock = clock
         self.max_wait_cycles = int(max_wait_cycles)

@@ -52,7 +52,9 @@ def test_simulate_track_and_exports(tmp_path: Path, capsys: pytest.CaptureFixtur
     mot = tmp_path / "angles.mot"
     assert main(["track", str(rec), "-o", str(out), "--mot", str(mot), "--quiet"]) == 0
     head = out.read_text().splitlines()[0].split(",")
-    assert head[0] == "t" and head[1] == "shoulder_plane_deg" and head[-1] == "wrist_deviation_sd_deg"
+    assert (
+        head[0] == "t" and head[1] == "shoulder_plane_deg" and head[-1] == "wrist_deviation_sd_deg"
+    )
     assert "endheader" in mot.read_text()
 
 
@@ -121,3 +123,21 @@ def test_public_api_is_importable_and_lazy() -> None:
     assert out.stdout.strip() == "False"
     with pytest.raises(AttributeError):
         olearm.no_such_thing  # noqa: B018
+
+
+def test_demo_out_and_view_html(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    htmls = sorted(out.glob("*.html"))
+    pngs = sorted(out.glob("*.png"))
+    assert htmls and pngs
+    assert str(htmls[0]) in printed
+    rec = tmp_path / "rec.csv"
+    assert main(["simulate", "protocol", "-o", str(rec)]) == 0
+    angles = tmp_path / "angles.csv"
+    assert main(["track", str(rec), "-o", str(angles), "--quiet"]) == 0
+    html = tmp_path / "view.html"
+    assert main(["view", str(angles), "--html", str(html)]) == 0
+    assert html.stat().st_size > 10_000
+    assert main(["view", str(tmp_path / "missing.csv"), "--html", str(html)]) == 2

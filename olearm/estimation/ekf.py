@@ -182,6 +182,17 @@ class EkfTracker:
         self._streak = np.zeros(6, np.int64)
         self._streaking = False
 
+    def warm_up(self) -> None:
+        """Load the compiled kernels now (the first call otherwise costs ~0.2 s: a live
+        tracker must not spend that on its first cycle). Leaves the filter untouched."""
+        from olearm.estimation.kernels import joseph_update
+
+        nq = self.arm.nq
+        x = np.concatenate([self.fm.prior_mean, np.zeros(self.fm.nx - nq)])
+        hx, H = np.empty_like(self._hx), self.fm.H0.copy()
+        self.fm.measure(x, hx, H)
+        joseph_update(np.diag(self.fm.P0_diag), np.ascontiguousarray(H), self.fm.R, hx * 0)
+
     @property
     def x(self) -> np.ndarray:
         """Current state estimate (nx,)."""
