@@ -151,20 +151,22 @@ class SensorModel:
             h_out: receives the readings [m/s²], (3 * len(frames),).
             H_out: receives dh/d[q, v, a, δ], (3 * len(frames), 3 nq + 3 * len(frames)).
         """
-        model, data, _nq = self.model, self.data, self.nq
-        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
-        len(self.frame_ids)
-        derivs = [
-            pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL) for fid in self.frame_ids
-        ]
-        D4 = np.array(derivs)  # (nf, 4, 6, nq): v_dq, a_dq, a_dv, a_da
-        Rz = np.array(
-            [pin.updateFramePlacement(model, data, fid).rotation[2] for fid in self.frame_ids]
-        )
-        acc = np.array(
-            [pin.getFrameAcceleration(model, data, fid, _LOCAL).linear for fid in self.frame_ids]
-        )
+        D4, Rz, acc = self._frame_derivatives(q, v, a)
         accel_measurement_kernel(D4, Rz, acc, v, delta, GRAVITY_WORLD[2], h_out, H_out)
+
+    def _frame_derivatives(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One kinematics-derivatives pass: per frame (v_dq, a_dq, a_dv, a_da) as
+        (nf, 4, 6, nq), the third row of R_world_sensor (nf, 3), and the LOCAL spatial
+        acceleration's linear part (nf, 3)."""
+        model, data = self.model, self.data
+        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+        fids = self.frame_ids
+        D4 = np.array([pin.getFrameAccelerationDerivatives(model, data, f, _LOCAL) for f in fids])
+        Rz = np.array([pin.updateFramePlacement(model, data, f).rotation[2] for f in fids])
+        acc = np.array([pin.getFrameAcceleration(model, data, f, _LOCAL).linear for f in fids])
+        return D4, Rz, acc
 
     def measure_into_numpy(
         self,
@@ -176,21 +178,9 @@ class SensorModel:
         H_out: np.ndarray,
     ) -> None:
         """:meth:`measure_into` in plain NumPy (the reference for the compiled kernel)."""
-        model, data, nq = self.model, self.data, self.nq
-        pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+        nq = self.nq
         nf = len(self.frame_ids)
-        D4 = np.array(
-            [
-                pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL)
-                for fid in self.frame_ids
-            ]
-        )
-        Rz = np.array(
-            [pin.updateFramePlacement(model, data, fid).rotation[2] for fid in self.frame_ids]
-        )
-        acc = np.array(
-            [pin.getFrameAcceleration(model, data, fid, _LOCAL).linear for fid in self.frame_ids]
-        )
+        D4, Rz, acc = self._frame_derivatives(q, v, a)
         J = D4[:, 3]
         vel = J @ v
         vl = vel[:, :3]
