@@ -289,3 +289,20 @@ def test_estimate_exports(tmp_path: object) -> None:
     assert f"nRows={est.t.size}" in lines
     R = est.segment_orientations(ArmModel.default(lengths=sim.truth.calibration.lengths))
     assert R["hand"].shape == (est.t.size, 3, 3)
+
+
+def test_estimate_csv_refuses_mismatched_columns(tmp_path: object) -> None:
+    from pathlib import Path
+
+    from olearm.estimation import Estimate
+
+    out = Path(str(tmp_path))
+    (out / "a.csv").write_text("t,elbow_flexion_deg,wrist_flexion_sd_deg\n0,1,2\n")
+    with pytest.raises(OlearmError, match="same joints"):
+        Estimate.read_csv(out / "a.csv")
+    (out / "b.csv").write_text("t,elbow_flexion_deg\n0,1,2\n")
+    with pytest.raises(OlearmError, match=r"cannot read|columns"):
+        Estimate.read_csv(out / "b.csv")
+    (out / "c.csv").write_text("t,elbow_flexion_deg\n0,1\n0.01,2\n")
+    est = Estimate.read_csv(out / "c.csv")
+    assert est.joint_names == ("elbow_flexion",) and np.isnan(est.q_sd).all()

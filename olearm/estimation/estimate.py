@@ -99,17 +99,21 @@ class Estimate:
             raise OlearmError(f"cannot read estimate {p}: {exc}") from exc
         if not header or header[0] != "t":
             raise OlearmError(f"{p}: first column must be 't'")
-        joints = tuple(
-            h[: -len("_deg")]
-            for h in header[1:]
-            if h.endswith("_deg") and not h.endswith("_sd_deg")
-        )
-        nj = len(joints)
-        if data.shape[1] not in (1 + nj, 1 + 2 * nj):
-            raise OlearmError(f"{p}: expected {1 + 2 * nj} columns, got {data.shape[1]}")
+        names = [h.strip() for h in header[1:]]
+        nj = next((i for i, h in enumerate(names) if h.endswith("_sd_deg")), len(names))
+        joints = tuple(h[: -len("_deg")] for h in names[:nj])
+        expected = [f"{j}_deg" for j in joints]
+        sd_names = [f"{j}_sd_deg" for j in joints]
+        if names[:nj] != expected or names[nj:] not in ([], sd_names):
+            raise OlearmError(
+                f"{p}: header must be t, <joint>_deg..., optionally <joint>_sd_deg... "
+                f"for the same joints; got {','.join(header)}"
+            )
+        if data.shape[1] != len(header):
+            raise OlearmError(f"{p}: {len(header)} columns in the header, {data.shape[1]} in rows")
         sd = (
             np.deg2rad(data[:, 1 + nj : 1 + 2 * nj])
-            if data.shape[1] == 1 + 2 * nj
+            if names[nj:]
             else np.full((data.shape[0], nj), np.nan)
         )
         q = np.deg2rad(data[:, 1 : 1 + nj])
