@@ -79,7 +79,12 @@ TRIM_S = 0.25
 MIN_SAMPLES = 10
 """Fewest samples per node a hold must have."""
 GONIOMETER_SD_DEG = 1.0
-"""Assumed accuracy of a goniometer reading and of a fitted OLE angle in a hold [deg]."""
+"""Assumed accuracy of a goniometer reading in a hold [deg]."""
+OLE_HOLD_SD_DEG = 2.0
+"""Assumed accuracy of the just-fitted OLE angle in a hold without a goniometer reading
+[deg]. Larger than the curve's pointwise error (about 0.5°) because that error is shared by
+every hold near the same angle: trusting it as independent would let it set the mounting
+about the flexion axes, which the goniometer holds (independent errors) should set."""
 
 
 @dataclass(frozen=True)
@@ -292,10 +297,12 @@ def _reference(
     sd = np.full(q.shape, math.radians(pose_sd_deg))
     for k, j in enumerate(OLE_JOINTS):
         c = JOINT_NAMES.index(j)
-        sd[:, c] = math.radians(GONIOMETER_SD_DEG)
         for i, d in enumerate(data):
-            if j not in d.hold.goniometer_deg:
+            if j in d.hold.goniometer_deg:
+                sd[i, c] = math.radians(GONIOMETER_SD_DEG)
+            else:
                 q[i, c] = float(ole[j].counts_to_angle(d.count_mean[k], warn=False))
+                sd[i, c] = math.radians(OLE_HOLD_SD_DEG)
     return q, sd
 
 

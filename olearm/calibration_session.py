@@ -43,6 +43,8 @@ __all__ = [
     "GESTURE_ANGLES_DEG",
     "POSES",
     "POSES_HEADER",
+    "SESSIONS",
+    "THOROUGH_SESSION",
     "CalibrationSession",
     "Pose",
     "PoseHold",
@@ -151,7 +153,27 @@ DEFAULT_SESSION: tuple[str, ...] = (
     *_STATIC_BLOCK,
     *_STATIC_BLOCK,
 )
-"""The default session (52 holds, about 3 min): each OLE gesture twice, the static block 3 times."""
+"""The default session (52 holds, about 3 min with 2 s holds and 1.5 s moves): each OLE
+gesture twice, the static block 3 times."""
+
+_THOROUGH_STATIC = tuple(_STATIC)
+THOROUGH_SESSION: tuple[str, ...] = (
+    *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)) * 3,
+    *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)) * 2,
+    *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)) * 2,
+    *_THOROUGH_STATIC * 4,
+)
+"""A longer session (117 holds, about 5 min with 1.5 s holds and 1 s moves) for a tighter
+mounting fit: a rotation of the forearm or hand module about the pronation or deviation axis
+is separated from the pose error of each hold only by averaging over holds
+(docs/calibration.md); the elbow sweep three times, the others twice, every static pose of
+the library four times."""
+
+SESSIONS: dict[str, tuple[tuple[str, ...], float, float]] = {
+    "default": (DEFAULT_SESSION, 2.0, 1.5),
+    "thorough": (THOROUGH_SESSION, 1.5, 1.0),
+}
+"""Named session plans: (poses, hold duration [s], move duration [s])."""
 
 
 @dataclass(frozen=True)

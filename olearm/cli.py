@@ -8,7 +8,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from olearm.errors import OlearmError
 
@@ -178,10 +178,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from olearm.arm_urdf import JOINT_NAMES
     from olearm.bench import BENCH_METHODS, run_bench
 
-    methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
-    res = run_bench(
-        quick=args.quick, progress=not args.json, methods=methods, fitted=not args.no_fitted
-    )
+    if args.calibration:
+        from olearm import calibration_bench
+
+        res = calibration_bench.run(
+            args.subjects or (2 if args.quick else 20), args.session, progress=not args.json
+        )
+    else:
+        methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
+        res = run_bench(
+            quick=args.quick, progress=not args.json, methods=methods, fitted=not args.no_fitted
+        )
     text = json.dumps(res, indent=2)
     if args.output:
         from olearm.recording import atomic_write_text
@@ -189,11 +196,33 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         atomic_write_text(args.output, text + "\n")
     if args.json:
         print(text)
+    elif args.calibration:
+        print(_calibration_table(res["calibration"]))  # type: ignore[arg-type]
     else:
         ds = res["datasets"]
         assert isinstance(ds, dict)
         print(_table({k: v["methods"] for k, v in ds.items()}, JOINT_NAMES))
     return 0
+
+
+def _calibration_table(c: dict[str, Any]) -> str:
+    lines = [
+        f"session {c['session']!r}: {c['holds']} holds, {c['session_duration_s']:.0f} s; "
+        f"{c['subjects']} subjects; fit {c['fit_time_s_mean']:.2f} s each",
+        f"{'OLE joint':<16} {'held-out RMS':>12} {'worst':>7} {'<=1 deg':>8}",
+    ]
+    for j, o in c["ole"].items():
+        lines.append(
+            f"{j:<16} {o['held_out_rms_deg_pooled']:>11.2f}° "
+            f"{o['held_out_rms_deg_worst_subject']:>6.2f}° {o['subjects_within_1deg']:>8}"
+        )
+    lines.append(f"{'module':<16} {'mount mean':>12} {'max':>7} {'<=1 deg':>8} {'bias max':>9}")
+    for f, a in c["accel"].items():
+        lines.append(
+            f"{f:<16} {a['mounting_error_deg_mean']:>11.2f}° {a['mounting_error_deg_max']:>6.2f}° "
+            f"{a['subjects_mounting_within_1deg']:>8} {a['bias_error_mg_max']:>6.1f} mg"
+        )
+    return "\n".join(lines)
 
 
 def _load_calibration(path: str | None) -> SubjectCalibration | None:
@@ -328,6 +357,15 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--methods", help="comma-separated subset of ekf,smoother,paper,ekf_naive")
     b.add_argument(
         "--no-fitted", action="store_true", help="skip tracking with fitted calibrations"
+    )
+    b.add_argument(
+        "--calibration",
+        action="store_true",
+        help="score calibration fits against simulated subjects instead of tracking",
+    )
+    b.add_argument("--subjects", type=int, help="subjects of --calibration (default 20)")
+    b.add_argument(
+        "--session", default="default", help="session plan of --calibration: default, thorough"
     )
     b.set_defaults(func=_cmd_bench)
     lv = sub.add_parser("live", help="track live from the sensor network")
