@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from olearm.errors import OlearmError
 
-__all__ = ["HEIGHT_RATIOS", "SegmentLengths"]
+__all__ = ["CARRYING_ANGLE_RANGE", "HEIGHT_RATIOS", "SegmentLengths"]
 
 HEIGHT_RATIOS: dict[str, float] = {
     "upper_arm": 0.186,
@@ -31,6 +31,10 @@ _PLAUSIBLE_M: dict[str, tuple[float, float]] = {
 }
 
 
+CARRYING_ANGLE_RANGE = (math.radians(-15.0), math.radians(35.0))
+"""Plausible carrying angles [rad] (cubitus varus to marked valgus)."""
+
+
 @dataclass(frozen=True)
 class SegmentLengths:
     """Lengths of the arm segments, in metres.
@@ -40,12 +44,17 @@ class SegmentLengths:
         forearm: elbow centre to wrist centre [m].
         hand: wrist centre to fingertip [m].
         shoulder_half_width: thorax mid-line to glenohumeral centre [m].
+        carrying_angle: the elbow's carrying angle [rad]: the forearm's valgus tilt from
+            the humerus at full extension, positive when the forearm deviates laterally
+            (typically 0.17-0.26 rad, 10-15°, in adults). A fixed rotation about the
+            anterior axis between elbow flexion and pronation; 0 by default.
     """
 
     upper_arm: float = 0.186 * 1.75
     forearm: float = 0.146 * 1.75
     hand: float = 0.108 * 1.75
     shoulder_half_width: float = 0.100 * 1.75
+    carrying_angle: float = 0.0
 
     def __post_init__(self) -> None:
         for name, (lo, hi) in _PLAUSIBLE_M.items():
@@ -57,6 +66,15 @@ class SegmentLengths:
                     f"segment length '{name}' = {value:.3f} m is outside the plausible "
                     f"adult range [{lo}, {hi}] m (lengths are in metres, not mm)"
                 )
+        c = self.carrying_angle
+        if not isinstance(c, (int, float)) or not math.isfinite(c):
+            raise OlearmError(f"carrying_angle must be a finite number [rad], got {c!r}")
+        if not CARRYING_ANGLE_RANGE[0] <= c <= CARRYING_ANGLE_RANGE[1]:
+            raise OlearmError(
+                f"carrying_angle = {math.degrees(c):.1f}° is outside the plausible range "
+                f"[{math.degrees(CARRYING_ANGLE_RANGE[0]):g}, "
+                f"{math.degrees(CARRYING_ANGLE_RANGE[1]):g}]° (it is in radians)"
+            )
 
     @classmethod
     def from_height(cls, height_m: float) -> SegmentLengths:
@@ -83,6 +101,7 @@ class SegmentLengths:
         *,
         height_m: float | None = None,
         hand_m: float | None = None,
+        carrying_angle_deg: float = 0.0,
     ) -> SegmentLengths:
         """Measured upper-arm and forearm lengths; the rest from height (or defaults).
 
@@ -91,6 +110,8 @@ class SegmentLengths:
             forearm_m: measured forearm length [m].
             height_m: standing height [m], for the hand and shoulder width.
             hand_m: measured hand length [m], overrides the height ratio.
+            carrying_angle_deg: measured carrying angle [deg] (goniometer, elbow extended
+                and supinated).
 
         Returns:
             The segment lengths.
@@ -101,6 +122,7 @@ class SegmentLengths:
             forearm=forearm_m,
             hand=hand_m if hand_m is not None else base.hand,
             shoulder_half_width=base.shoulder_half_width,
+            carrying_angle=math.radians(carrying_angle_deg),
         )
 
     def as_dict(self) -> dict[str, float]:

@@ -24,6 +24,10 @@ Conventions (right arm; the left arm is the mirror image through the sagittal pl
 
   Mirroring for the left arm maps positions ``(x, y, z) -> (x, -y, z)`` and axes
   ``a -> (-a_x, a_y, -a_z)`` so that every positive direction keeps its anatomical meaning.
+* Carrying angle (``SegmentLengths.carrying_angle``, 0 by default): a fixed rotation by
+  −angle about x between ``elbow_flexion`` and ``forearm_pronation``, so the extended
+  forearm deviates laterally and pronation turns about the forearm's own long axis; with it,
+  the forearm and hand frames at the zero pose are tilted by that angle from the thorax's.
 * Sensor modules (frames ``upper_arm_sensor``, ``forearm_sensor``, ``hand_sensor``): x
   along the segment pointing proximally, z out of the skin (lateral on the upper arm,
   dorsal on the forearm and hand), y = z x x. At rest an accelerometer whose x is vertical
@@ -129,6 +133,11 @@ def mirror_rotation(R: np.ndarray) -> np.ndarray:
     return _MIRROR @ np.asarray(R, dtype=float) @ _MIRROR
 
 
+def _rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
 def _origin(p: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
     T = np.eye(4)
     if R is not None:
@@ -231,15 +240,19 @@ def arm_robot(lengths: SegmentLengths | None = None, side: str = "right") -> you
             _box((0.075, 0.03, 0.8 * L.hand), pos((0.0, 0.0, -0.4 * L.hand)), "skin"),
         ],
     }
+    R_carry = _rot_x(-L.carrying_angle)  # the forearm's distal end turns lateral (-y)
     for spec, (name, parent, child, offset) in zip(JOINTS, chain, strict=True):
         axis = np.asarray(spec.axis, dtype=float)
+        R_origin = None
+        if name == "forearm_pronation" and L.carrying_angle != 0.0:
+            R_origin = mirror_rotation(R_carry) if mirror else R_carry
         joints.append(
             yourdfpy.Joint(
                 name=name,
                 type="revolute",
                 parent=parent,
                 child=child,
-                origin=_origin(pos(offset)),
+                origin=_origin(pos(offset), R_origin),
                 axis=mirror_axis(axis) if mirror else axis,
                 limit=yourdfpy.Limit(
                     effort=100.0, velocity=20.0, lower=spec.lower, upper=spec.upper

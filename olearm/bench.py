@@ -77,7 +77,7 @@ def score(
         tqdm(sims, disable=not progress, desc=method, unit="trial", leave=False)
     ):
         cal = sim.truth.calibration if calibrations is None else calibrations[k]
-        key = tuple(cal.lengths.as_dict().values())
+        key = (*cal.lengths.as_dict().values(), cal.lengths.carrying_angle)
         arm = arms.get(key) or arms.setdefault(key, ArmModel.default(cal.side, lengths=cal.lengths))
         meas = cal.apply(sim.recording)
         t0 = time.perf_counter()

@@ -5,15 +5,18 @@ Format ``olearm-calibration`` version 1, units in the key names::
     {"format": "olearm-calibration", "version": 1, "side": "right",
      "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
      "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
+     "carrying_angle_deg": 11.0,
      "ole": {"elbow_flexion": {"radius_m": 0.025, "mm_per_count": 0.02, "zero_count": -12.5,
              "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
      "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
                "R_model_sensor": [[...]]}, ...},
      "report": {...}}
 
-Floats are written by ``repr`` so a round trip is exact. Reading refuses, naming the key and
-what was expected: other formats or versions, missing or unknown keys, wrong types, NaN or
-infinite numbers, and values the calibration classes reject. Writes are atomic.
+``carrying_angle_deg`` (the model's elbow carrying angle) is optional on reading (0 if
+absent, as in files written before it existed). Floats are written by ``repr`` so a round
+trip is exact. Reading refuses, naming the key and what was expected: other formats or
+versions, missing or unknown keys, wrong types, NaN or infinite numbers, and values the
+calibration classes reject. Writes are atomic.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +105,7 @@ def calibration_to_dict(cal: SubjectCalibration) -> dict[str, Any]:
         "side": cal.side,
         "provenance": {str(k): str(v) for k, v in cal.provenance.items()},
         "segment_lengths_m": cal.lengths.as_dict(),
+        "carrying_angle_deg": math.degrees(cal.lengths.carrying_angle),
         "ole": ole,
         "accel": accel,
     }
@@ -162,14 +167,22 @@ def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibra
         raise rd.fail(
             "version", f"unsupported version {d.get('version')!r} (this olearm reads {VERSION})"
         )
-    d = rd.obj(d, "", top, optional=("report",))
+    d = rd.obj(d, "", top, optional=("report", "carrying_angle_deg"))
     prov = d["provenance"]
     if not isinstance(prov, dict) or not all(isinstance(v, str) for v in prov.values()):
         raise rd.fail("provenance", "expected an object of strings")
     names = ("upper_arm", "forearm", "hand", "shoulder_half_width")
     sl = rd.obj(d["segment_lengths_m"], "segment_lengths_m", names)
     try:
-        lengths = SegmentLengths(**{k: rd.num(sl[k], f"segment_lengths_m.{k}") for k in names})
+        lengths = _build(
+            rd, "segment_lengths_m", SegmentLengths,
+            *(rd.num(sl[k], f"segment_lengths_m.{k}") for k in names),
+        )  # fmt: skip
+        if "carrying_angle_deg" in d:
+            carry = math.radians(rd.num(d["carrying_angle_deg"], "carrying_angle_deg"))
+            lengths = _build(
+                rd, "carrying_angle_deg", lambda c: replace(lengths, carrying_angle=c), carry
+            )
         ole = {}
         od = rd.obj(d["ole"], "ole", OLE_JOINTS)
         for j in OLE_JOINTS:

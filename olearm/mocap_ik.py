@@ -4,8 +4,10 @@ Independent of the Pinocchio model on purpose (a test checks that the two agree)
 chain (intrinsic rotations, thorax frame x anterior, y left, z up)::
 
     R_thorax_humerus  = Rz(q0) R_-x(q1) Rz(q2)
-    R_humerus_forearm = R_-y(q3) Rz(q4)
+    R_humerus_forearm = R_-y(q3) R_-x(c) Rz(q4)      c: carrying angle (0 by default)
     R_forearm_hand    = Rx(q5) Ry(q6)
+
+:func:`fit_carrying_angle` finds a subject's c from measured orientations.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ __all__ = [
     "JOINT_LIMITS_DEG",
     "JOINT_NAMES",
     "SEGMENTS",
+    "fit_carrying_angle",
     "fit_joint_angles",
     "segment_rotations",
     "sensor_points",
@@ -44,11 +47,12 @@ _AXES = np.array(
 _SEG_END = (3, 5, 7)
 
 
-def segment_rotations(q: ArrayLike) -> dict[str, FloatArray]:
+def segment_rotations(q: ArrayLike, carrying_angle: float = 0.0) -> dict[str, FloatArray]:
     """Model segment orientations ``R_thorax_segment`` for joint angles ``q`` (rad).
 
     Args:
         q: ``(7,)`` or ``(n, 7)`` joint angles in :data:`JOINT_NAMES` order (rad).
+        carrying_angle: the elbow's carrying angle (rad).
 
     Returns:
         'upper_arm', 'forearm', 'hand' -> ``(3, 3)`` or ``(n, 3, 3)`` rotation matrices.
@@ -58,7 +62,8 @@ def segment_rotations(q: ArrayLike) -> dict[str, FloatArray]:
         raise ShapeError("q", "(7,) or (n, 7)", qa.shape)
     q2 = np.atleast_2d(qa)
     sh = Rotation.from_euler("ZXZ", np.stack([q2[:, 0], -q2[:, 1], q2[:, 2]], axis=1))
-    el = Rotation.from_euler("YZ", np.stack([-q2[:, 3], q2[:, 4]], axis=1))
+    carry = np.full(q2.shape[0], -carrying_angle)
+    el = Rotation.from_euler("YXZ", np.stack([-q2[:, 3], carry, q2[:, 4]], axis=1))
     wr = Rotation.from_euler("XY", q2[:, 5:7])
     out = {"upper_arm": sh, "forearm": sh * el, "hand": sh * el * wr}
     return {k: (v.as_matrix()[0] if qa.ndim == 1 else v.as_matrix()) for k, v in out.items()}
@@ -84,9 +89,10 @@ def _jl_inv(phi: FloatArray) -> FloatArray:
     return np.eye(3) - 0.5 * k + c * (k @ k)
 
 
-def _chain(q: FloatArray) -> FloatArray:
+def _chain(q: FloatArray, carrying_angle: float = 0.0) -> FloatArray:
     """Cumulative rotations ``A[k]`` before joint ``k`` (``A[7]`` = hand), ``(8, 3, 3)``."""
     step = Rotation.from_rotvec(_AXES * q[:, None]).as_matrix()
+    step[3] = step[3] @ Rotation.from_rotvec([-carrying_angle, 0.0, 0.0]).as_matrix()
     acc = np.empty((8, 3, 3))
     acc[0] = np.eye(3)
     for k in range(7):
@@ -102,14 +108,16 @@ def _euler_guess(meas: FloatArray) -> FloatArray:
     return np.concatenate([shoulder, [-el[0], el[1]], wr[:2]])
 
 
-def _solve(meas: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+def _solve(
+    meas: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray, carry: float
+) -> FloatArray:
     def fun(q: FloatArray) -> FloatArray:
-        acc = _chain(q)
+        acc = _chain(q, carry)
         err = np.einsum("sji,sjk->sik", acc[list(_SEG_END)], meas)
         return np.asarray(Rotation.from_matrix(err).as_rotvec().reshape(9))
 
     def jac(q: FloatArray) -> FloatArray:
-        acc = _chain(q)
+        acc = _chain(q, carry)
         r = fun(q).reshape(3, 3)
         out = np.zeros((9, 7))
         for s, end in enumerate(_SEG_END):
@@ -124,7 +132,9 @@ def _solve(meas: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray) -> 
 
 
 def fit_joint_angles(
-    R_thorax_segment: Mapping[str, ArrayLike], q_init: ArrayLike | None = None
+    R_thorax_segment: Mapping[str, ArrayLike],
+    q_init: ArrayLike | None = None,
+    carrying_angle: float = 0.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Joint angles per frame by bounded least squares on the three segment orientations.
 
@@ -137,6 +147,7 @@ def fit_joint_angles(
         R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
             orientations; frames with NaN give NaN.
         q_init: optional ``(7,)`` start for the first frame (rad).
+        carrying_angle: the subject's carrying angle (rad).
 
     Returns:
         ``q (n, 7)`` (rad) and the per-segment orientation residual ``(n, 3)`` (deg).
@@ -164,9 +175,50 @@ def fit_joint_angles(
         if np.isnan(meas[i]).any():
             prev = None
             continue
-        q[i] = _solve(meas[i], _euler_guess(meas[i]) if prev is None else prev, lo, hi)
+        x0 = _euler_guess(meas[i]) if prev is None else prev
+        q[i] = _solve(meas[i], x0, lo, hi, carrying_angle)
         prev = q[i]
-        model = _chain(q[i])[list(_SEG_END)]
+        model = _chain(q[i], carrying_angle)[list(_SEG_END)]
         err = Rotation.from_matrix(np.einsum("sji,sjk->sik", model, meas[i])).magnitude()
         resid[i] = np.rad2deg(err)
     return q, resid
+
+
+def fit_carrying_angle(
+    R_thorax_segment: Mapping[str, ArrayLike],
+    *,
+    every: int = 10,
+    bounds_deg: tuple[float, float] = (-15.0, 35.0),
+) -> float:
+    """A subject's carrying angle: the one whose IK fits the measured orientations best.
+
+    Minimises the mean squared orientation residual of :func:`fit_joint_angles` over every
+    ``every``-th frame (a bounded scalar search; each evaluation re-fits the frames).
+
+    Args:
+        R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
+            orientations in time order (each frame's IK starts from the previous one),
+            ideally of several trials of the subject concatenated.
+        every: frame stride of the fit.
+        bounds_deg: search interval [deg].
+
+    Returns:
+        The carrying angle (rad).
+
+    Raises:
+        OlearmError: no usable frame.
+    """
+    from scipy.optimize import minimize_scalar
+
+    sub = {s: np.asarray(R_thorax_segment[s], np.float64)[::every] for s in SEGMENTS}
+    ok = ~np.isnan(np.stack([sub[s] for s in SEGMENTS], 1)).any(axis=(1, 2, 3))
+    if not ok.any():
+        raise OlearmError("fit_carrying_angle: no frame with all three segments")
+    sub = {s: r[ok] for s, r in sub.items()}
+
+    def cost(c_deg: float) -> float:
+        _, resid = fit_joint_angles(sub, carrying_angle=np.deg2rad(c_deg))
+        return float(np.mean(resid**2))
+
+    res = minimize_scalar(cost, bounds=bounds_deg, method="bounded", options={"xatol": 0.05})
+    return float(np.deg2rad(res.x))

@@ -13,6 +13,7 @@ Error sources (all seeded; see ``docs/simulator.md`` for the reasoning behind ea
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -352,7 +353,11 @@ def simulate_mocap(
         str(trial.name),  # type: ignore[attr-defined]
     )
     lengths_d = dict(trial.lengths)  # type: ignore[attr-defined]
-    lengths = SegmentLengths.measured(lengths_d["upper_arm"], lengths_d["forearm"])
+    lengths = SegmentLengths.measured(
+        lengths_d["upper_arm"],
+        lengths_d["forearm"],
+        carrying_angle_deg=math.degrees(trial.carrying_angle),  # type: ignore[attr-defined]
+    )
     cal, _ = sample_subject(rng, lengths=lengths, err=err)
     R = {k: np.asarray(v)[sl] for k, v in trial.R_thorax_segment.items()}  # type: ignore[attr-defined]
     a = {k: np.asarray(v)[sl] for k, v in trial.a_thorax_sensor.items()}  # type: ignore[attr-defined]

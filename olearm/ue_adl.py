@@ -40,12 +40,14 @@ from olearm.mocap_ik import (
     JOINT_LIMITS_DEG,
     JOINT_NAMES,
     SEGMENTS,
+    fit_carrying_angle,
     fit_joint_angles,
     segment_rotations,
     sensor_points,
 )
 
 __all__ = [
+    "ACCEL_CUTOFF_HZ",
     "JOINT_LIMITS_DEG",
     "JOINT_NAMES",
     "R_LAB_THORAX",
@@ -62,10 +64,18 @@ __all__ = [
     "save_trial",
     "segment_rotations",
     "sensor_points",
+    "subject_carrying_angle",
     "trial_from_markers",
 ]
 
 FloatArray = NDArray[np.float64]
+
+ACCEL_CUTOFF_HZ = 4.0
+"""Low-pass cutoff before differentiating marker positions [Hz]. The wrist centre seen by
+the hand cluster and by the forearm cluster is one point; the two accelerations differ by
+0.41-0.60 m/s² RMS at 6 Hz but 0.22-0.33 m/s² at 4 Hz, while the forearm cluster's own
+acceleration changes by < 0.05 m/s² between 4 and 6 Hz: the 4-6 Hz band of the hand
+cluster is marker flicker, which a real accelerometer would not see (docs/ue_adl.md)."""
 
 R_LAB_THORAX = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 """Columns: thorax x, y, z axes in lab coordinates."""
@@ -257,6 +267,8 @@ class MocapTrial:
             'forearm_adlinfo', 'height' (ADLinfo.xlsx, m; NaN if unknown).
         ik_residual_deg: ``(n, 3)`` per-segment orientation misfit of ``q`` (deg).
         cutoff_hz: low-pass cutoff used for the derivatives (Hz).
+        carrying_angle: the subject's carrying angle used by the IK (rad), fitted over all
+            the subject's trials (:func:`olearm.mocap_ik.fit_carrying_angle`).
     """
 
     name: str
@@ -272,6 +284,7 @@ class MocapTrial:
     lengths: Mapping[str, float]
     ik_residual_deg: FloatArray
     cutoff_hz: float
+    carrying_angle: float = 0.0
 
 
 def trial_from_markers(
@@ -280,9 +293,10 @@ def trial_from_markers(
     cal: SubjectCalibration,
     *,
     participant: Participant | None = None,
-    cutoff_hz: float = 6.0,
+    cutoff_hz: float = ACCEL_CUTOFF_HZ,
     max_gap_frames: int = 10,
     styloids: str = "RHAN",
+    carrying_angle: float = 0.0,
 ) -> MocapTrial:
     """Process one dynamic trial with a subject calibration.
 
@@ -295,6 +309,8 @@ def trial_from_markers(
         max_gap_frames: longest cluster-marker gap to interpolate (frames).
         styloids: cluster that carries the styloids (hence the wrist centre and the
             forearm's axial rotation): 'RHAN' (default, see docs/ue_adl.md) or 'RLAR'.
+        carrying_angle: the subject's carrying angle for the IK (rad); see
+            :func:`subject_carrying_angle`.
 
     Raises:
         OlearmError: a cluster marker has a gap longer than ``max_gap_frames`` (trim it).
@@ -315,7 +331,7 @@ def trial_from_markers(
     p = {s: org[s] + np.einsum("nij,j->ni", rot[s], pts[s]) for s in SEGMENTS}
     fs = data.rate_hz
     a = {s: differentiate(differentiate(lowpass(p[s], fs, cutoff_hz), fs), fs) for s in SEGMENTS}
-    q, resid = fit_joint_angles(rot)
+    q, resid = fit_joint_angles(rot, carrying_angle=carrying_angle)
     qd = differentiate(lowpass(q, fs, cutoff_hz), fs)
     part, nan = participant, float("nan")
     lengths = {
@@ -342,8 +358,35 @@ def trial_from_markers(
         gh_centre=org["upper_arm"],
         lengths=lengths,
         cutoff_hz=cutoff_hz,
+        carrying_angle=carrying_angle,
         **arrays,
     )
+
+
+def subject_carrying_angle(
+    cal: SubjectCalibration, trials: Sequence[MarkerData], max_gap_frames: int = 10
+) -> float:
+    """The subject's carrying angle (rad): the best IK fit over all its dynamic trials.
+
+    Args:
+        cal: the subject's calibration.
+        trials: the subject's dynamic trials.
+        max_gap_frames: longest cluster-marker gap to interpolate (frames).
+
+    Raises:
+        OlearmError: no trial, or no frame with every segment.
+    """
+    if not trials:
+        raise OlearmError("subject_carrying_angle needs at least one dynamic trial")
+    names = [n for cl in cal.clusters.values() for n in cl.names]
+    parts = []
+    for data in trials:
+        filled, _ = fill_marker_gaps(data, max_gap_frames, names)
+        rot, _ = _arm_frames(cal, _poses(filled, cal.clusters))
+        parts.append({k: np.einsum("ji,njk->nik", R_LAB_THORAX, rot[k][::5]) for k in SEGMENTS})
+    parts.sort(key=lambda p: p["hand"].tobytes())  # the same frames in any trial order
+    pooled = {k: np.concatenate([p[k] for p in parts]) for k in SEGMENTS}
+    return fit_carrying_angle(pooled, every=1)
 
 
 def process_trial(
@@ -353,7 +396,7 @@ def process_trial(
     functional_csvs: Sequence[str | Path] = (),
     adlinfo_xlsx: str | Path | None = None,
     name: str | None = None,
-    cutoff_hz: float = 6.0,
+    cutoff_hz: float = ACCEL_CUTOFF_HZ,
     max_gap_frames: int = 10,
 ) -> MocapTrial:
     """Process one raw dynamic trial from its Vicon CSV and the subject's static CSV.
@@ -379,6 +422,7 @@ def process_trial(
         participant=part,
         cutoff_hz=cutoff_hz,
         max_gap_frames=max_gap_frames,
+        carrying_angle=subject_carrying_angle(cal, [data, *extra], max_gap_frames),
     )
 
 
@@ -387,7 +431,8 @@ def save_trial(trial: MocapTrial, path: str | Path, dtype: type = np.float32) ->
     arrs = {k: getattr(trial, k).astype(dtype) for k in _ARRAYS[1:]}
     for prefix, field in _PER_SEGMENT.items():
         arrs |= {f"{prefix}_{s}": getattr(trial, field)[s].astype(dtype) for s in SEGMENTS}
-    meta = {"name": np.array(trial.name), "scalars": np.array([trial.rate_hz, trial.cutoff_hz])}
+    scalars = np.array([trial.rate_hz, trial.cutoff_hz, trial.carrying_angle])
+    meta = {"name": np.array(trial.name), "scalars": scalars}
     meta |= {"lengths_keys": np.array(list(trial.lengths)), "t": trial.t}
     np.savez_compressed(path, lengths=np.array(list(trial.lengths.values())), **meta, **arrs)  # type: ignore[arg-type]
 
@@ -403,9 +448,12 @@ def _load_npz(path: Any) -> MocapTrial:
         u, _, vt = np.linalg.svd(r)
         seg["R_thorax_segment"][s] = u @ vt
     lengths = dict(zip(f["lengths_keys"].tolist(), g["lengths"].tolist(), strict=True))
-    rate, cutoff = g["scalars"].tolist()
+    rate, cutoff, carry = g["scalars"].tolist()
     arrays: dict[str, Any] = {k: g[k] for k in _ARRAYS}
-    return MocapTrial(str(f["name"]), rate, lengths=lengths, cutoff_hz=cutoff, **arrays, **seg)
+    return MocapTrial(
+        str(f["name"]), rate, lengths=lengths, cutoff_hz=cutoff, carrying_angle=carry,
+        **arrays, **seg,
+    )  # fmt: skip
 
 
 def available_trials() -> tuple[str, ...]:

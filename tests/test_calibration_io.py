@@ -69,6 +69,21 @@ def test_round_trip_is_exact_and_readable(tmp_path: Path, cal: SubjectCalibratio
     assert load_calibration_report(tmp_path / "again.json") is None
 
 
+def test_carrying_angle_round_trips_and_older_files_read_as_zero(
+    tmp_path: Path, cal: SubjectCalibration
+) -> None:
+    import dataclasses
+
+    carried = dataclasses.replace(
+        cal, lengths=dataclasses.replace(cal.lengths, carrying_angle=np.deg2rad(11.5))
+    )
+    save_calibration(carried, tmp_path / "c.json")
+    assert json.loads((tmp_path / "c.json").read_text())["carrying_angle_deg"] == 11.5
+    assert load_calibration(tmp_path / "c.json").lengths == carried.lengths
+    old = _edit(tmp_path, carried, _delete("carrying_angle_deg"))
+    assert load_calibration(old).lengths.carrying_angle == 0.0
+
+
 def test_nominal_calibration_without_tables_round_trips(tmp_path: Path) -> None:
     nominal = SubjectCalibration.nominal(side="left")
     save_calibration(nominal, tmp_path / "n.json")
@@ -124,6 +139,8 @@ def _set(path: str, value: Any) -> Any:
         (_set("side", "up"), ["side", "'right' or 'left'"]),
         (_set("segment_lengths_m.forearm", 260), ["forearm", "metres"]),
         (_set("provenance", ["x"]), ["provenance", "object of strings"]),
+        (_set("carrying_angle_deg", 60.0), ["carrying_angle_deg", "plausible range"]),
+        (_set("carrying_angle_deg", "12"), ["carrying_angle_deg", "number"]),
     ],
 )
 def test_bad_content_is_refused_naming_the_key(

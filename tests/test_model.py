@@ -64,8 +64,26 @@ def test_zero_pose_geometry(arm: ArmModel) -> None:
         assert T[1, 3] < gh[1]
 
 
+def test_carrying_angle_tilts_the_extended_forearm_laterally() -> None:
+    L = SegmentLengths(carrying_angle=np.deg2rad(12.0))
+    for side, lateral in (("right", -1.0), ("left", 1.0)):
+        arm = ArmModel.default(side, lengths=L)
+        q = np.zeros(7)
+        elbow = arm.frame_placement(q, "forearm")[:3, 3]
+        wrist = arm.frame_placement(q, "hand")[:3, 3]
+        d = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+        assert np.rad2deg(np.arcsin(lateral * d[1])) == pytest.approx(12.0)
+        z = arm.frame_placement(q, "forearm")[:3, 2]
+        np.testing.assert_allclose(z, -d, atol=1e-12)  # pronation turns about the forearm
+    with pytest.raises(OlearmError, match="carrying_angle"):
+        SegmentLengths(carrying_angle=np.deg2rad(50.0))
+    m = SegmentLengths.measured(0.3, 0.25, carrying_angle_deg=10.0)
+    assert m.carrying_angle == pytest.approx(np.deg2rad(10.0))
+
+
 def test_left_arm_is_the_mirror_image() -> None:
-    right, left = ArmModel.default("right"), ArmModel.default("left")
+    L = SegmentLengths(carrying_angle=np.deg2rad(10.0))
+    right, left = ArmModel.default("right", lengths=L), ArmModel.default("left", lengths=L)
     M = np.diag([1.0, -1.0, 1.0])
     rng = np.random.default_rng(4)
     for _ in range(10):

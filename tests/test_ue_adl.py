@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from olearm.anthropometry import SegmentLengths
 from olearm.errors import OlearmError, ShapeError, UnknownNameError
 from olearm.mocap import differentiate, lowpass
 from olearm.ue_adl import (
@@ -181,7 +182,8 @@ def test_shipped_trials() -> None:
         assert np.linalg.norm(tr.gh_centre, axis=1).max() < 0.06
         assert 0.2 < tr.lengths["upper_arm"] < 0.35 and 0.2 < tr.lengths["forearm"] < 0.3
         assert tr.ik_residual_deg.shape == (n, 3) and tr.ik_residual_deg.mean() < 10
-        model = segment_rotations(tr.q)
+        assert np.deg2rad(5.0) < tr.carrying_angle < np.deg2rad(15.0)  # fitted per subject
+        model = segment_rotations(tr.q, tr.carrying_angle)
         for k, s in enumerate(SEGMENTS):
             err = np.rad2deg(_angle_err(model[s], tr.R_thorax_segment[s]))
             np.testing.assert_allclose(err, tr.ik_residual_deg[:, k], atol=1e-3)
@@ -248,9 +250,33 @@ def test_scipy_convention_matches_the_pinocchio_model() -> None:
     assert tuple(JOINT_NAMES) == arm.joint_names
     np.testing.assert_allclose(np.deg2rad(JOINT_LIMITS_DEG[:, 0]), arm.lower, atol=1e-12)
     np.testing.assert_allclose(np.deg2rad(JOINT_LIMITS_DEG[:, 1]), arm.upper, atol=1e-12)
+    carried = ArmModel.default(lengths=SegmentLengths(carrying_angle=np.deg2rad(12.0)))
     rng = np.random.default_rng(41)
     for _ in range(10):
         q = rng.uniform(arm.lower, arm.upper)
         R = segment_rotations(q)
+        Rc = segment_rotations(q, np.deg2rad(12.0))
         for seg in ("upper_arm", "forearm", "hand"):
             np.testing.assert_allclose(R[seg], arm.frame_placement(q, seg)[:3, :3], atol=1e-12)
+            np.testing.assert_allclose(Rc[seg], carried.frame_placement(q, seg)[:3, :3], atol=1e-12)
+
+
+def test_carrying_angle_is_recovered_from_orientations() -> None:
+    """A smooth motion made with a 9° carrying angle, 0.6° orientation noise: the fit finds it."""
+    from olearm.mocap_ik import fit_carrying_angle, fit_joint_angles
+
+    rng = np.random.default_rng(43)
+    n = 200
+    t = np.linspace(0.0, 4.0, n)[:, None]
+    phase = 2 * np.pi * rng.uniform(0.2, 0.6, 7) * t + rng.uniform(0, 2 * np.pi, 7)
+    q = (LO + HI) / 2 + (HI - LO) / 4 * np.sin(phase)
+    R = segment_rotations(q, np.deg2rad(9.0))
+    noise = {s: Rotation.from_rotvec(rng.normal(0, 0.01, (n, 3))).as_matrix() for s in R}
+    noisy = {s: np.einsum("nij,njk->nik", r, noise[s]) for s, r in R.items()}
+    c = fit_carrying_angle(noisy, every=2)
+    assert abs(np.rad2deg(c) - 9.0) < 0.5
+    _, with_c = fit_joint_angles(noisy, carrying_angle=c)
+    _, without = fit_joint_angles(noisy)
+    assert with_c.mean() < 0.5 * without.mean()
+    with pytest.raises(OlearmError, match="no frame"):
+        fit_carrying_angle({s: np.full((3, 3, 3), np.nan) for s in SEGMENTS})

@@ -37,6 +37,7 @@ from olearm.mocap import (  # noqa: E402
     read_vicon_csv,
 )
 from olearm.ue_adl import (  # noqa: E402
+    ACCEL_CUTOFF_HZ,
     JOINT_LIMITS_DEG,
     JOINT_NAMES,
     R_LAB_THORAX,
@@ -50,6 +51,7 @@ from olearm.ue_adl import (  # noqa: E402
     save_trial,
     segment_rotations,
     sensor_points,
+    subject_carrying_angle,
     trial_from_markers,
 )
 
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "olearm" / "data" / "ue_adl")
     ap.add_argument("--excerpt", type=Path, default=None, help="write the raw test excerpt here")
     ap.add_argument("--report", type=Path, default=None, help="write summary numbers (JSON)")
-    ap.add_argument("--cutoff", type=float, default=6.0, help="low-pass cutoff (Hz)")
+    ap.add_argument("--cutoff", type=float, default=ACCEL_CUTOFF_HZ, help="low-pass cutoff (Hz)")
     args = ap.parse_args(argv)
     src: Path = args.source
     args.out.mkdir(parents=True, exist_ok=True)
@@ -154,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         static = read_vicon_csv(static_csv)
         dyn = {p.stem: read_vicon_csv(p) for p in raws}
         cal = calibrate_subject(static, list(dyn.values()))
+        carry = subject_carrying_angle(cal, list(dyn.values()))
         st = trial_from_markers("static", static, cal, cutoff_hz=min(args.cutoff, 6.0))
         static_q = np.rad2deg(np.nanmean(st.q, axis=0))
         fjc = [
@@ -200,10 +203,16 @@ def main(argv: list[str] | None = None) -> int:
             "static_q_deg": dict(zip(JOINT_NAMES, static_q.tolist(), strict=True)),
             "static_ik_residual_deg": np.nanmean(st.ik_residual_deg, axis=0).tolist(),
             "gh_upper_arm_mm": (1e3 * cal.gh_upper_arm).tolist(),
+            "carrying_angle_fitted_deg": float(np.degrees(carry)),
         }
         for name, data in dyn.items():
             trial = trial_from_markers(
-                name, data, cal, participant=info.get(subj), cutoff_hz=args.cutoff
+                name,
+                data,
+                cal,
+                participant=info.get(subj),
+                cutoff_hz=args.cutoff,
+                carrying_angle=carry,
             )
             path = args.out / f"{name}.npz"
             save_trial(trial, path)
