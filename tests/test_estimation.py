@@ -60,12 +60,14 @@ def test_compiled_measurement_kernel_equals_numpy_and_finite_differences() -> No
                 rng.normal(0, 2, 7),
                 rng.normal(0, 10, 7),
                 rng.normal(0, 0.05, 9),
+                rng.normal(0, 1.0, 3),
             ]
         )
-        h1, H1 = np.empty(9), np.zeros((9, 30))
-        h2, H2 = np.empty(9), np.zeros((9, 30))
-        fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:], h1, H1)
-        fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:], h2, H2)
+        assert fm.nx == x.size == 33
+        h1, H1 = np.empty(9), np.zeros((9, 33))
+        h2, H2 = np.empty(9), np.zeros((9, 33))
+        fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:30], x[30:], h1, H1)
+        fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:30], x[30:], h2, H2)
         np.testing.assert_allclose(h1, h2, atol=1e-12)
         np.testing.assert_allclose(H1, H2, atol=1e-12)
         np.testing.assert_allclose(H1, fm.jacobian_fd(x)[3:12], atol=1e-7)
@@ -127,6 +129,7 @@ def test_nis_within_chi_square_band() -> None:
         accel_sd=0.02 * 9.80665,
         ole_sd_rad=ole_sd,
         sta_sd_deg=0.0,
+        root_accel_sd=0.0,  # the simulated shoulder does not move
         accel_sd_joint=2.0,
         accel_tau_s=0.5,
     )
@@ -245,6 +248,9 @@ def test_smoother_beats_filter_and_naive_equals_fast() -> None:
     fast = track_measurements(short, arm, "ekf")
     naive = track_measurements(short, arm, "ekf_naive")
     np.testing.assert_allclose(naive.q, fast.q, atol=1e-6)
+    off = EkfConfig(sta_sd_deg=0.0, root_accel_sd=0.0)  # disabled blocks: P⁻ stays invertible
+    plain = track_measurements(short, arm, "smoother", off)
+    assert np.all(np.isfinite(plain.q)) and np.all(plain.q_sd > 0)
 
 
 def test_bad_input_to_track() -> None:

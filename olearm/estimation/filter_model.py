@@ -1,6 +1,6 @@
 """The EKF's state-space model: process, stacked measurement, row layouts.
 
-State (dim 3 nq + 9): ``[q, v, a, δ_upper_arm, δ_forearm, δ_hand]``. Joint angles, rates
+State (dim 3 nq + 12): ``[q, v, a, δ_upper_arm, δ_forearm, δ_hand, a_root]``. Joint angles, rates
 and accelerations follow a Singer model by default: the joint acceleration is a
 first-order Gauss-Markov process, so it cannot stay large for long, as in human movement.
 That matters: an accelerometer alone cannot tell tilt from acceleration, and a model that
@@ -9,7 +9,10 @@ error by a sustained acceleration at poses where gravity says little. ``δ_k`` i
 rotation [rad] of module k on the skin relative to its segment (soft-tissue artefact),
 a first-order Gauss-Markov process with SD ``sta_sd`` and time constant ``sta_tau_s``:
 modelling it, rather than inflating the accelerometer noise, keeps the filter both
-consistent and quick when the skin wobbles.
+consistent and quick when the skin wobbles. ``a_root`` [m/s², world frame] is the linear
+acceleration of the arm's root (thorax and shoulder girdle: the model's shoulder centre is
+fixed, a real one is not), a first-order Gauss-Markov process with SD ``root_accel_sd`` and
+time constant ``root_accel_tau_s``; every module feels it, rotated into its own frame.
 
 Stacked measurement z = [OLE (3) | specific force (9) | neutral-pose prior (nq)]. The
 module reads ``h_k = exp(-[δ_k]) f_k ≈ f_k - δ_k × f_k`` with ``f_k`` from
@@ -47,6 +50,9 @@ class EkfConfig:
         sta_sd_deg: SD of the modules' soft-tissue rotation per axis [deg] (0: not
             modelled).
         sta_tau_s: its correlation time [s].
+        root_accel_sd: SD of the root's linear acceleration per world axis [m/s²] (0: not
+            modelled).
+        root_accel_tau_s: its correlation time [s].
         prior_sd_frac: neutral-pose prior SD as a fraction of each joint's half range.
         prior_window_s: the prior's information is spread over this time [s].
         prior_every: the prior rows join the update every this many steps (their
@@ -66,6 +72,8 @@ class EkfConfig:
     accel_sd: float = 0.3
     sta_sd_deg: float = 2.0
     sta_tau_s: float = 0.1
+    root_accel_sd: float = 0.3
+    root_accel_tau_s: float = 0.2
     prior_sd_frac: float = 1.0
     prior_window_s: float = 1.0
     prior_every: int = 10
@@ -82,7 +90,9 @@ class FilterModel:
     def __init__(self, arm: ArmModel, cfg: EkfConfig, dt: float) -> None:
         nq = arm.nq
         self.nq = nq
-        self.nx = 3 * nq + 9
+        self.nx = 3 * nq + 12
+        self.i_sta = slice(3 * nq, 3 * nq + 9)
+        self.i_root = slice(3 * nq + 9, 3 * nq + 12)
         self.sm = SensorModel(arm)
         self.ole_idx = np.array([arm.joint_index(j) for j in OLE_JOINTS])
         if cfg.process == "singer":
@@ -99,9 +109,14 @@ class FilterModel:
         self.Q = np.zeros((self.nx, self.nx))
         self.F[: 3 * nq, : 3 * nq] = F_ca
         self.Q[: 3 * nq, : 3 * nq] = Q_ca
-        self.F[3 * nq :, 3 * nq :] = phi * np.eye(9)
-        self.Q[3 * nq :, 3 * nq :] = sta_var * (1 - phi**2) * np.eye(9)
+        self.F[self.i_sta, self.i_sta] = phi * np.eye(9)
+        tiny = 1e-12  # a disabled block keeps a tiny variance: the smoother inverts P⁻
+        self.Q[self.i_sta, self.i_sta] = max(sta_var * (1 - phi**2), tiny) * np.eye(9)
         self.sta_var = sta_var
+        root_var = cfg.root_accel_sd**2
+        phi_r = np.exp(-dt / cfg.root_accel_tau_s) if cfg.root_accel_sd > 0 else 0.0
+        self.F[self.i_root, self.i_root] = phi_r * np.eye(3)
+        self.Q[self.i_root, self.i_root] = max(root_var * (1 - phi_r**2), tiny) * np.eye(3)
         m = 12 + nq
         self.H0 = np.zeros((m, self.nx))
         self.H0[np.arange(3), self.ole_idx] = 1.0
@@ -128,6 +143,7 @@ class FilterModel:
                 np.full(nq, cfg.init_sd_v**2),
                 np.full(nq, cfg.init_sd_a**2),
                 np.full(9, max(sta_var, 1e-12)),
+                np.full(3, max(root_var, 1e-12)),
             ]
         )
 
@@ -137,14 +153,17 @@ class FilterModel:
         q = x[:nq]
         hx[:3] = q[self.ole_idx]
         hx[12:] = q
-        self.sm.measure_into(q, x[nq : 2 * nq], x[2 * nq : 3 * nq], x[3 * nq :], hx[3:12], H[3:12])
+        self.sm.measure_into(
+            q, x[nq : 2 * nq], x[2 * nq : 3 * nq], x[self.i_sta], x[self.i_root],
+            hx[3:12], H[3:12],
+        )  # fmt: skip
 
     def h(self, x: np.ndarray) -> np.ndarray:
         """The stacked measurement at x (one kinematics pass, no Jacobian)."""
         nq = self.nq
         q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq]
-        f = self.sm.specific_force(q, v, a)
-        d = x[3 * nq :].reshape(3, 3)
+        f = self.sm.specific_force(q, v, a, x[self.i_root])
+        d = x[self.i_sta].reshape(3, 3)
         acc = f - np.cross(d, f)
         return np.concatenate([q[self.ole_idx], acc.ravel(), q])
 

@@ -16,11 +16,11 @@ __all__ = ["accel_measurement_kernel", "joseph_update"]
 @njit(cache=True)
 def accel_measurement_kernel(
     D4: np.ndarray,
-    Rz: np.ndarray,
+    R: np.ndarray,
     acc: np.ndarray,
     v: np.ndarray,
     delta: np.ndarray,
-    g_z: float,
+    g_eff: np.ndarray,
     h_out: np.ndarray,
     H_out: np.ndarray,
 ) -> None:
@@ -28,17 +28,18 @@ def accel_measurement_kernel(
 
     Args:
         D4: per frame (v_dq, a_dq, a_dv, a_da), (nf, 4, 6, nq).
-        Rz: third row of each R_world_sensor, (nf, 3).
+        R: R_world_sensor per frame, (nf, 3, 3).
         acc: spatial acceleration, linear part, per frame [m/s²] (nf, 3).
         v: joint rates [rad/s] (nq,).
         delta: soft-tissue rotations [rad] (3 nf,).
-        g_z: gravity's z component in the world frame [m/s²].
+        g_eff: gravity minus the root's linear acceleration, world frame [m/s²] (3,).
         h_out: receives readings (3 nf,).
-        H_out: receives dh/d[q, v, a, δ], (3 nf, 3 nq + 3 nf).
+        H_out: receives dh/d[q, v, a, δ, a_root], (3 nf, 3 nq + 3 nf + 3).
     """
     nf = D4.shape[0]
     nq = D4.shape[3]
     n3 = 3 * nq
+    ob = n3 + 3 * nf
     vel = np.zeros(6)
     A = np.zeros((3, 6))
     Sg = np.zeros((3, 3))
@@ -56,7 +57,9 @@ def accel_measurement_kernel(
         A[0, 0], A[0, 1], A[0, 2], A[0, 3], A[0, 4], A[0, 5] = 0.0, -w2, w1, 0.0, v2, -v1
         A[1, 0], A[1, 1], A[1, 2], A[1, 3], A[1, 4], A[1, 5] = w2, 0.0, -w0, -v2, 0.0, v0
         A[2, 0], A[2, 1], A[2, 2], A[2, 3], A[2, 4], A[2, 5] = -w1, w0, 0.0, v1, -v0, 0.0
-        g0, g1, g2 = Rz[k, 0] * g_z, Rz[k, 1] * g_z, Rz[k, 2] * g_z
+        g0 = R[k, 0, 0] * g_eff[0] + R[k, 1, 0] * g_eff[1] + R[k, 2, 0] * g_eff[2]
+        g1 = R[k, 0, 1] * g_eff[0] + R[k, 1, 1] * g_eff[1] + R[k, 2, 1] * g_eff[2]
+        g2 = R[k, 0, 2] * g_eff[0] + R[k, 1, 2] * g_eff[1] + R[k, 2, 2] * g_eff[2]
         Sg[0, 0], Sg[0, 1], Sg[0, 2] = 0.0, -g2, g1
         Sg[1, 0], Sg[1, 1], Sg[1, 2] = g2, 0.0, -g0
         Sg[2, 0], Sg[2, 1], Sg[2, 2] = -g1, g0, 0.0
@@ -88,6 +91,11 @@ def accel_measurement_kernel(
         H_out[3 * k, o], H_out[3 * k, o + 1], H_out[3 * k, o + 2] = 0.0, -f[2], f[1]
         H_out[3 * k + 1, o], H_out[3 * k + 1, o + 1], H_out[3 * k + 1, o + 2] = f[2], 0.0, -f[0]
         H_out[3 * k + 2, o], H_out[3 * k + 2, o + 1], H_out[3 * k + 2, o + 2] = -f[1], f[0], 0.0
+        for c in range(3):  # d/d a_root: (I - [δ]x) Rᵀ e_c
+            x0, x1, x2 = R[k, c, 0], R[k, c, 1], R[k, c, 2]
+            H_out[3 * k, ob + c] = x0 - (d1 * x2 - d2 * x1)
+            H_out[3 * k + 1, ob + c] = x1 - (d2 * x0 - d0 * x2)
+            H_out[3 * k + 2, ob + c] = x2 - (d0 * x1 - d1 * x0)
 
 
 @njit(cache=True)

@@ -1,10 +1,11 @@
 """Measurement model of the tracker on the arm model, with analytic Jacobians.
 
-State x = [q, v, a] (joint angles [rad], rates [rad/s], accelerations [rad/s²]).
+State x = [q, v, a] (joint angles [rad], rates [rad/s], accelerations [rad/s²]), and
+optionally the root's (thorax's) linear acceleration a_root [m/s², world frame].
 Measurements: the OLE joint angles (h = q_j) and, per module, the specific force in the
 sensor frame (LOCAL frame of the Pinocchio sensor frame)::
 
-    f = a_lin + ω × v_lin - Rᵀ g
+    f = a_lin + ω × v_lin - Rᵀ (g - a_root)
 
 where v_lin, ω and a_lin (the spatial acceleration's linear part) are the frame's LOCAL
 velocity and acceleration: a_lin + ω × v_lin is the classical acceleration of the sensor
@@ -89,15 +90,21 @@ class SensorModel:
         self.frame_ids = [arm.frame_id(f) for f in frames]
         self.nq = arm.nq
 
-    def specific_force(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """f per frame, (len(frames), 3) [m/s²] (no Jacobian; one kinematics pass)."""
+    def specific_force(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, a_root: np.ndarray | None = None
+    ) -> np.ndarray:
+        """f per frame, (len(frames), 3) [m/s²] (no Jacobian; one kinematics pass).
+
+        ``a_root`` is the root's linear acceleration in the world frame [m/s²] (0 if None).
+        """
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v, a)
+        g_eff = GRAVITY_WORLD if a_root is None else GRAVITY_WORLD - a_root
         out = np.empty((len(self.frames), 3))
         for k, fid in enumerate(self.frame_ids):
             M = pin.updateFramePlacement(model, data, fid)
             acc = pin.getFrameClassicalAcceleration(model, data, fid, _LOCAL)
-            out[k] = acc.linear - M.rotation.T @ GRAVITY_WORLD
+            out[k] = acc.linear - M.rotation.T @ g_eff
         return out
 
     def specific_force_jacobian(
@@ -135,6 +142,7 @@ class SensorModel:
         v: np.ndarray,
         a: np.ndarray,
         delta: np.ndarray,
+        a_root: np.ndarray,
         h_out: np.ndarray,
         H_out: np.ndarray,
     ) -> None:
@@ -148,25 +156,27 @@ class SensorModel:
             v: joint rates [rad/s] (nq,).
             a: joint accelerations [rad/s²] (nq,).
             delta: module rotations δ [rad], (3 * len(frames),).
+            a_root: the root's linear acceleration, world frame [m/s²] (3,).
             h_out: receives the readings [m/s²], (3 * len(frames),).
-            H_out: receives dh/d[q, v, a, δ], (3 * len(frames), 3 nq + 3 * len(frames)).
+            H_out: receives dh/d[q, v, a, δ, a_root], (3 * len(frames), 3 nq + 3 *
+                len(frames) + 3).
         """
-        D4, Rz, acc = self._frame_derivatives(q, v, a)
-        accel_measurement_kernel(D4, Rz, acc, v, delta, GRAVITY_WORLD[2], h_out, H_out)
+        D4, R, acc = self._frame_derivatives(q, v, a)
+        accel_measurement_kernel(D4, R, acc, v, delta, GRAVITY_WORLD - a_root, h_out, H_out)
 
     def _frame_derivatives(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One kinematics-derivatives pass: per frame (v_dq, a_dq, a_dv, a_da) as
-        (nf, 4, 6, nq), the third row of R_world_sensor (nf, 3), and the LOCAL spatial
-        acceleration's linear part (nf, 3)."""
+        (nf, 4, 6, nq), R_world_sensor (nf, 3, 3), and the LOCAL spatial acceleration's
+        linear part (nf, 3)."""
         model, data = self.model, self.data
         pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
         fids = self.frame_ids
         D4 = np.array([pin.getFrameAccelerationDerivatives(model, data, f, _LOCAL) for f in fids])
-        Rz = np.array([pin.updateFramePlacement(model, data, f).rotation[2] for f in fids])
+        R = np.array([pin.updateFramePlacement(model, data, f).rotation for f in fids])
         acc = np.array([pin.getFrameAcceleration(model, data, f, _LOCAL).linear for f in fids])
-        return D4, Rz, acc
+        return D4, R, acc
 
     def measure_into_numpy(
         self,
@@ -174,18 +184,20 @@ class SensorModel:
         v: np.ndarray,
         a: np.ndarray,
         delta: np.ndarray,
+        a_root: np.ndarray,
         h_out: np.ndarray,
         H_out: np.ndarray,
     ) -> None:
         """:meth:`measure_into` in plain NumPy (the reference for the compiled kernel)."""
         nq = self.nq
         nf = len(self.frame_ids)
-        D4, Rz, acc = self._frame_derivatives(q, v, a)
+        D4, R, acc = self._frame_derivatives(q, v, a)
         J = D4[:, 3]
         vel = J @ v
         vl = vel[:, :3]
         A = _batched_skew_pair(vel)
-        g_s = Rz * GRAVITY_WORLD[2]
+        Rt = np.transpose(R, (0, 2, 1))
+        g_s = Rt @ (GRAVITY_WORLD - a_root)
         f = acc + (A[:, :, :3] @ vl[:, :, None])[:, :, 0] - g_s
         Hk = np.empty((nf, 3, 3 * nq))
         Hk[:, :, :nq] = D4[:, 1, :3] + A @ D4[:, 0] - _batched_skew(g_s) @ J[:, 3:]
@@ -196,6 +208,7 @@ class SensorModel:
         H_out[:, : 3 * nq] = (Hk - Dm @ Hk).reshape(3 * nf, 3 * nq)
         rows, cols = _delta_block_index(nf, 3 * nq)
         H_out[rows, cols] = _batched_skew(f).ravel()
+        H_out[:, 3 * nq + 3 * nf :] = (Rt - Dm @ Rt).reshape(3 * nf, 3)
 
     def specific_force_jacobian_fd(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray, eps: float = 1e-6
