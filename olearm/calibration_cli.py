@@ -3,7 +3,7 @@
 Usage::
 
     olearm calibrate session.csv --poses poses.csv -o subject.json [--height-m H]
-                     [--upper-arm-m L --forearm-m L [--hand-m L]]
+                     [--upper-arm-m L --forearm-m L [--hand-m L]] [--carrying-angle-deg C]
 
 Prints the quality report and writes the calibration JSON (with the report inside). Exit
 status: 0 written and every quality check passed; 1 written but some check failed (see the
@@ -39,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--upper-arm-m", type=float, help="measured upper-arm length [m]")
     p.add_argument("--forearm-m", type=float, help="measured forearm length [m]")
     p.add_argument("--hand-m", type=float, help="measured hand length [m]")
+    p.add_argument(
+        "--carrying-angle-deg", type=float, default=0.0, help="measured carrying angle [deg]"
+    )
     p.add_argument("--ole-fit", choices=OLE_FITS, default="poly", help="OLE table fit (poly)")
     p.add_argument("--ole-degree", type=int, default=3, help="polynomial degree (3)")
     p.add_argument("--accel-model", choices=ACCEL_MODELS, default="symmetric")
@@ -64,7 +67,9 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.hand_m is not None and args.upper_arm_m is None:
         raise OlearmError("--hand-m needs --upper-arm-m and --forearm-m")
-    lengths, how = segment_lengths(args.height_m, args.upper_arm_m, args.forearm_m, args.hand_m)
+    lengths, how = segment_lengths(
+        args.height_m, args.upper_arm_m, args.forearm_m, args.hand_m, args.carrying_angle_deg
+    )
     session = read_session(args.session, args.poses, allow_truncated=args.allow_truncated)
     cal, report = calibrate(
         session,

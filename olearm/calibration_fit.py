@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -135,6 +136,7 @@ def segment_lengths(
     upper_arm_m: float | None = None,
     forearm_m: float | None = None,
     hand_m: float | None = None,
+    carrying_angle_deg: float = 0.0,
 ) -> tuple[SegmentLengths, str]:
     """Segment lengths from measurements or height, and how they were obtained.
 
@@ -143,18 +145,24 @@ def segment_lengths(
         upper_arm_m: measured upper-arm length [m] (give with forearm_m).
         forearm_m: measured forearm length [m].
         hand_m: measured hand length [m].
+        carrying_angle_deg: measured carrying angle [deg] (goniometer).
 
     Returns:
         The lengths and "measured", "height" or "default".
     """
     if (upper_arm_m is None) != (forearm_m is None):
         raise OlearmError("give both upper_arm_m and forearm_m, or neither")
+    how = "default"
     if upper_arm_m is not None and forearm_m is not None:
         lengths = SegmentLengths.measured(upper_arm_m, forearm_m, height_m=height_m, hand_m=hand_m)
-        return lengths, "measured"
-    if height_m is not None:
-        return SegmentLengths.from_height(height_m), "height"
-    return SegmentLengths(), "default"
+        how = "measured"
+    elif height_m is not None:
+        lengths, how = SegmentLengths.from_height(height_m), "height"
+    else:
+        lengths = SegmentLengths()
+    if carrying_angle_deg:
+        lengths = dataclasses.replace(lengths, carrying_angle=math.radians(carrying_angle_deg))
+    return lengths, how
 
 
 def _hold_data(session: CalibrationSession, trim_s: float) -> list[_HoldData]:
@@ -449,7 +457,7 @@ def calibrate(
         mmpc = rec.meta.device.ole_mm_per_count
         ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
         ole_rep[j] = _ole_report(j, ole[j], resid, idx, session.holds, note, lim)
-    arm = ArmModel.default(rec.meta.side)
+    arm = ArmModel.default(rec.meta.side, lengths=lengths)  # its carrying angle turns the forearm
     q_ref, q_sd = _reference(data, ole, pose_sd_deg)
     u = _gravity(arm, q_ref)
     r = np.array([d.accel_mean_g for d in data])

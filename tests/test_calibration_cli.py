@@ -41,6 +41,7 @@ def test_calibrate_then_track_matches_the_true_calibration(
     d, true = files
     up, fore = true.lengths.upper_arm, true.lengths.forearm
     status = main([*_args(d), "--upper-arm-m", str(up), "--forearm-m", str(fore)])
+    assert true.lengths.carrying_angle == 0.0  # the simulated subject has none
     out = capsys.readouterr().out
     assert status == 0, out
     assert "quality: ok" in out and "wrote" in out
@@ -48,6 +49,10 @@ def test_calibrate_then_track_matches_the_true_calibration(
     assert cal.lengths.upper_arm == up and cal.provenance["segment_lengths"] == "measured"
     assert len(cal.provenance["session_sha256"]) == 64
     assert load_calibration_report(d / "subject.json")["ok"] is True  # type: ignore[index]
+    carried = [*_args(d, out="carried.json"), "--height-m", "1.7", "--carrying-angle-deg", "9"]
+    assert main(carried) in (0, 1)  # the subject has no carrying angle: the fit may warn
+    back = SubjectCalibration.load(d / "carried.json")
+    assert np.rad2deg(back.lengths.carrying_angle) == pytest.approx(9.0)
 
     trial = simulate_trajectory(paper_protocol(1, 0), calibration=true, seed=5)
     rmse = {}

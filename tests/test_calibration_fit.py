@@ -158,5 +158,30 @@ def test_segment_lengths_from_height_or_measurements() -> None:
     lengths, how = segment_lengths(upper_arm_m=0.31, forearm_m=0.26, height_m=1.70)
     assert how == "measured" and (lengths.upper_arm, lengths.forearm) == (0.31, 0.26)
     assert segment_lengths()[1] == "default"
+    lengths, how = segment_lengths(height_m=1.70, carrying_angle_deg=11.0)
+    assert how == "height" and np.rad2deg(lengths.carrying_angle) == pytest.approx(11.0)
+    with pytest.raises(OlearmError, match="carrying_angle"):
+        segment_lengths(carrying_angle_deg=60.0)
     with pytest.raises(OlearmError, match="both"):
         segment_lengths(upper_arm_m=0.3)
+
+
+def test_a_subject_with_a_carrying_angle_is_fitted_on_their_own_model() -> None:
+    """The carrying angle turns the forearm before pronation: fitted on the subject's model
+    the mountings stay within 1°; on a model without it the forearm's would not."""
+    base, _ = sample_subject(np.random.default_rng(2024))
+    lengths = dataclasses.replace(base.lengths, carrying_angle=np.deg2rad(12.0))
+    true = dataclasses.replace(base, lengths=lengths)
+    rec, holds, _ = simulate_session(true, seed=7)
+    session = CalibrationSession(rec, tuple(holds), "sim.csv", "sim_poses.csv")
+    errs = {}
+    for name, given in (("own", lengths), ("plain", base.lengths)):
+        cal, _ = calibrate(session, lengths=given)
+        errs[name] = {
+            f: np.rad2deg(
+                Rotation.from_matrix(_effective_mount(true, f).T @ a.R_model_sensor).magnitude()
+            )
+            for f, a in cal.accel.items()
+        }
+    assert max(errs["own"].values()) <= 1.0, errs
+    assert errs["plain"]["forearm_sensor"] > 2.0, errs

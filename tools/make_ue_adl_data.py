@@ -100,7 +100,7 @@ def _accel_effect(trial: MocapTrial) -> dict:
 
 def _model_vs_real(trial: MocapTrial) -> dict[str, dict[str, float]]:
     """Sensor points of the fixed-shoulder model driven by the fitted q vs the measured ones."""
-    rot = segment_rotations(trial.q)
+    rot = segment_rotations(trial.q, trial.carrying_angle)
     pts = sensor_points(trial.lengths["upper_arm"], trial.lengths["forearm"])
     elbow = rot["upper_arm"] @ np.array([0, 0, -trial.lengths["upper_arm"]])
     wrist = elbow + rot["forearm"] @ np.array([0, 0, -trial.lengths["forearm"]])
@@ -157,7 +157,9 @@ def main(argv: list[str] | None = None) -> int:
         dyn = {p.stem: read_vicon_csv(p) for p in raws}
         cal = calibrate_subject(static, list(dyn.values()))
         carry = subject_carrying_angle(cal, list(dyn.values()))
-        st = trial_from_markers("static", static, cal, cutoff_hz=min(args.cutoff, 6.0))
+        st = trial_from_markers(
+            "static", static, cal, cutoff_hz=min(args.cutoff, 6.0), carrying_angle=carry
+        )
         static_q = np.rad2deg(np.nanmean(st.q, axis=0))
         fjc = [
             functional_joint_centre(
@@ -222,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
             ejc_wjc = 1e3 * np.linalg.norm(org["forearm"] - org["wrist"], axis=1)
             dot = np.einsum("ni,ni->n", rot["upper_arm"][:, :, 1], rot["forearm"][:, :, 2])
             carrying = np.degrees(np.arcsin(np.clip(dot, -1, 1)))
-            alt = trial_from_markers(name, data, cal, styloids="RLAR")
+            alt = trial_from_markers(name, data, cal, styloids="RLAR", carrying_angle=carry)
             rep: dict[str, Any] = {
                 "frames": int(trial.t.shape[0]),
                 "lengths_m": dict(trial.lengths),
