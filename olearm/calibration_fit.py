@@ -42,11 +42,12 @@ from olearm.calibration_accel import (
     _rms,
 )
 from olearm.calibration_io import AccelFitReport, CalibrationReport, HoldReport, OleFitReport
+from olearm.calibration_ole import OLE_FITS, fit_ole_curve
 from olearm.calibration_session import POSES, CalibrationSession, PoseHold
 from olearm.errors import CalibrationError, OlearmError
 from olearm.model import ArmModel
 from olearm.sensors.accel import AccelErrors
-from olearm.sensors.ole import OleSensor, ScaleFactorTable
+from olearm.sensors.ole import OleSensor
 
 __all__ = [
     "ACCEL_MODELS",
@@ -58,7 +59,6 @@ __all__ = [
     "segment_lengths",
 ]
 
-OLE_FITS = ("poly", "table")
 ACCEL_MODELS = ("symmetric", "diagonal")
 REQUIRED_POSES: dict[str, str] = {
     "arm_hanging": "zero pose: every module's x axis up",
@@ -73,8 +73,6 @@ REQUIRED_POSES: dict[str, str] = {
 }
 """Poses a session must contain (or a pose with the same joint vector), and why."""
 
-NODE_STEP_DEG = 5.0
-"""Spacing of the eq. 3 table rows sampled from the polynomial OLE fit [deg]."""
 TRIM_S = 0.25
 """Samples this close to either end of a hold are not used [s] (at most 20 % of the hold)."""
 MIN_SAMPLES = 10
@@ -214,87 +212,15 @@ def _fit_ole(
     joint: str, data: list[_HoldData], mm_per_count: float, method: str, degree: int
 ) -> tuple[OleSensor, np.ndarray, list[int], str]:
     rows = _ole_rows(joint, data)
-    idx = [r[0] for r in rows]
     a_deg = np.array([r[1] for r in rows])
     c = np.array([r[2] for r in rows])
-    distinct = np.round(_average_nodes(a_deg, c)[0], 1)
-    if distinct.size < 3:
-        raise CalibrationError(
-            f"{joint}: holds at only {distinct.size} distinct angle(s) {distinct.tolist()}°, need "
-            f"3 or more (hold its gestures, e.g. {', '.join(_gestures(joint)[:4])})"
-        )
-    a = np.deg2rad(a_deg)
-    res_m = mm_per_count * 1e-3
-    slope = float(np.polyfit(a, c, 1)[0])
-    if slope <= 0:
-        raise CalibrationError(
-            f"{joint}: encoder counts do not increase with the angle over the holds at "
-            f"{distinct.tolist()}° (slope {slope * res_m * 1e3:.2f} mm/rad): OLE reversed or "
-            "poses mislabelled"
-        )
-    radius = float(slope * res_m)
-    if method == "poly":
-        p = np.polynomial.Polynomial.fit(a, c, min(degree, distinct.size - 1))
-        dense = np.linspace(a.min(), a.max(), 1000)
-        bad = np.flatnonzero(p.deriv()(dense) <= 0)
-        if bad.size:
-            lo, hi = np.rad2deg(dense[bad[[0, -1]]])
-            raise CalibrationError(
-                f"{joint}: the displacement fitted through the holds decreases between "
-                f"{lo:.0f}° and {hi:.0f}° (not invertible); check the holds at "
-                f"{distinct.tolist()}°"
-            )
-        zero = float(p(0.0))
-        grid = np.arange(math.ceil(a_deg.min() / NODE_STEP_DEG), a_deg.max() / NODE_STEP_DEG)
-        grid = grid * NODE_STEP_DEG
-        grid = grid[(grid > a_deg.min() + 1.0) & (grid < a_deg.max() - 1.0)]
-        nodes = np.deg2rad(np.concatenate([[a_deg.min()], grid, [a_deg.max()]]))
-        dx = (p(nodes) - zero) * res_m
-    else:
-        nodes_deg, counts = _average_nodes(a_deg, c)
-        bad = np.flatnonzero(np.diff(counts) <= 0)
-        if bad.size:
-            i = int(bad[0])
-            raise CalibrationError(
-                f"{joint}: mean count does not increase from {nodes_deg[i]:.1f}° "
-                f"({counts[i]:.0f}) to {nodes_deg[i + 1]:.1f}° ({counts[i + 1]:.0f}): the "
-                "table would not be invertible; check those holds"
-            )
-        i = int(np.clip(np.searchsorted(nodes_deg, 0.0) - 1, 0, nodes_deg.size - 2))
-        frac = (0.0 - nodes_deg[i]) / (nodes_deg[i + 1] - nodes_deg[i])
-        zero = float(counts[i] + frac * (counts[i + 1] - counts[i]))  # extrapolates if needed
-        nodes = np.deg2rad(nodes_deg)
-        dx = (counts - zero) * res_m
-    try:
-        table = ScaleFactorTable(nodes, dx, radius)
-    except OlearmError as exc:
-        raise CalibrationError(f"{joint}: {exc} (holds at {distinct.tolist()}°)") from exc
-    sensor = OleSensor(radius, mm_per_count, zero, table)
+    sensor = fit_ole_curve(joint, a_deg, c, mm_per_count, method, degree)
     resid = np.rad2deg(sensor.counts_to_angle(c, warn=False)) - a_deg
     no_gonio = [data[r[0]].hold.pose for r in rows if not r[3]]
     note = (
         f"no goniometer reading for {len(no_gonio)} hold(s); nominal angle used" if no_gonio else ""
     )
-    return sensor, resid, idx, note
-
-
-def _gestures(joint: str) -> list[str]:
-    return [n for n, p in POSES.items() if p.ole_joint == joint]
-
-
-def _average_nodes(a_deg: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    order = np.argsort(a_deg)
-    a_s, c_s = a_deg[order], c[order]
-    groups: list[list[int]] = [[0]]
-    for i in range(1, a_s.size):
-        if a_s[i] - a_s[groups[-1][0]] < 10.0:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    return (
-        np.array([a_s[g].mean() for g in groups]),
-        np.array([c_s[g].mean() for g in groups]),
-    )
+    return sensor, resid, [r[0] for r in rows], note
 
 
 def _reference(
