@@ -24,7 +24,8 @@ import numpy as np
 from olearm.anthropometry import SegmentLengths
 from olearm.calibration import SubjectCalibration
 from olearm.calibration_cli import main as calibrate_main
-from olearm.calibration_session import simulate_session, write_poses
+from olearm.calibration_session import write_poses
+from olearm.calibration_sim import simulate_session
 from olearm.estimation.track import track
 from olearm.recording import read_recording, write_recording
 from olearm.simulate import sample_subject, simulate_trajectory

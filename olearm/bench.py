@@ -106,7 +106,7 @@ def score(
 
 def _fitted_calibrations(sims: Sequence[Simulation]) -> list[SubjectCalibration]:
     """One fitted calibration per subject (a simulated session each), per simulation."""
-    from olearm.calibration_session import fitted_calibration_for
+    from olearm.calibration_sim import fitted_calibration_for
 
     by_subject: dict[int, SubjectCalibration] = {}
     out = []

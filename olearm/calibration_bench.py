@@ -1,7 +1,7 @@
 """``olearm bench --calibration``: how well a calibration session recovers a subject's truth.
 
 Simulated subjects (:func:`olearm.simulate.sample_subject`) each perform one simulated
-session (:func:`olearm.calibration_session.simulate_session`) of a named plan
+session (:func:`olearm.calibration_sim.simulate_session`) of a named plan
 (:data:`olearm.calibration_session.SESSIONS`); :func:`olearm.calibration_fit.calibrate`
 fits it, and the fit is scored against the truth:
 
@@ -68,7 +68,8 @@ def held_out_ole_error_deg(
 
 def _one_subject(s: int, session: str) -> dict[str, object]:
     from olearm.calibration_fit import calibrate
-    from olearm.calibration_session import SESSIONS, CalibrationSession, simulate_session
+    from olearm.calibration_session import SESSIONS, CalibrationSession
+    from olearm.calibration_sim import simulate_session
     from olearm.simulate import sample_subject
 
     poses, hold_s, move_s = SESSIONS[session]

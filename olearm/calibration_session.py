@@ -1,4 +1,4 @@
-"""Calibration sessions: the pose library, pose-hold annotations and simulated sessions.
+"""Calibration sessions: the pose library, the session plans and the pose-hold annotations.
 
 A calibration session is a :class:`~olearm.recording.Recording` plus a list of
 :class:`PoseHold` intervals in which the subject holds a known pose of :data:`POSES`,
@@ -30,13 +30,10 @@ import numpy as np
 
 from olearm.arm_urdf import JOINT_NAMES, JOINTS
 from olearm.errors import FormatError, OlearmError
-from olearm.recording import DeviceConstants, Recording, atomic_write_text, read_recording
-from olearm.trajectory import JointTrajectory, min_jerk
+from olearm.recording import Recording, atomic_write_text, read_recording
 
 if TYPE_CHECKING:
-    from olearm.calibration import SubjectCalibration
-    from olearm.calibration_io import CalibrationReport
-    from olearm.simulate import SensorErrorModel, Simulation, Truth
+    pass
 
 __all__ = [
     "DEFAULT_SESSION",
@@ -48,11 +45,9 @@ __all__ = [
     "CalibrationSession",
     "Pose",
     "PoseHold",
-    "fitted_calibration_for",
     "parse_poses",
     "read_poses",
     "read_session",
-    "simulate_session",
     "write_poses",
 ]
 
@@ -398,99 +393,3 @@ def read_session(
     rec = read_recording(recording_path, allow_truncated=allow_truncated)
     holds = read_poses(poses_path)
     return CalibrationSession(rec, tuple(holds), str(recording_path), str(poses_path))
-
-
-def simulate_session(
-    calibration_true: SubjectCalibration,
-    *,
-    poses: Sequence[str] = DEFAULT_SESSION,
-    hold_s: float = 2.0,
-    move_s: float = 1.5,
-    seed: int | Sequence[int] | np.random.Generator = 0,
-    pose_sd_deg: float = 3.0,
-    goniometer_sd_deg: float = 1.0,
-    rate_hz: float = 100.0,
-    err: SensorErrorModel | None = None,
-    device: DeviceConstants | None = None,
-) -> tuple[Recording, list[PoseHold], Truth]:
-    """Simulate a calibration session of a subject with a known true calibration.
-
-    The subject moves between the poses with minimum-jerk transitions of ``move_s`` and holds
-    each for ``hold_s``; the actual pose of each hold is the nominal one plus N(0, pose_sd_deg)
-    per joint (clipped to the joint limits). Holds of an OLE gesture carry a goniometer reading
-    of that joint: the actual angle plus N(0, goniometer_sd_deg).
-
-    Args:
-        calibration_true: the subject's true calibration (as in its trials).
-        poses: pose names, in session order.
-        hold_s: duration of each hold [s].
-        move_s: duration of each transition [s].
-        seed: seed of every random draw.
-        pose_sd_deg: SD of the subject's pose error per joint and hold [deg].
-        goniometer_sd_deg: SD of the goniometer reading error [deg].
-        rate_hz: polling rate [Hz].
-        err: sensor error magnitudes (the simulator's defaults if None).
-        device: device constants (the defaults if None).
-
-    Returns:
-        The recording, its holds (annotated exactly at the hold intervals) and the truth.
-    """
-    from olearm.simulate import simulate_trajectory
-
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    if not poses:
-        raise OlearmError("a session needs at least one pose")
-    if hold_s <= 0 or move_s <= 0:
-        raise OlearmError("hold_s and move_s must be > 0 s")
-    lo = np.array([j.lower for j in JOINTS])
-    hi = np.array([j.upper for j in JOINTS])
-    times, via, holds = [], [], []
-    t = 0.0
-    for name in poses:
-        if name not in POSES:
-            raise OlearmError(f"unknown pose '{name}'{_suggest(name)}")
-        pose = POSES[name]
-        q = np.clip(pose.q + np.deg2rad(rng.normal(0.0, pose_sd_deg, len(JOINTS))), lo, hi)
-        times += [t, t + hold_s]
-        via += [q, q]
-        gonio = {}
-        if pose.ole_joint is not None:
-            actual = math.degrees(q[JOINT_NAMES.index(pose.ole_joint)])
-            gonio[pose.ole_joint] = actual + float(rng.normal(0.0, goniometer_sd_deg))
-        holds.append(PoseHold(t, t + hold_s, name, gonio))
-        t += hold_s + move_s
-    tt, q, qd, qdd = min_jerk(times, np.array(via), rate_hz)
-    traj = JointTrajectory(tt, q, qd, qdd, JOINT_NAMES, "calibration_session")
-    sim = simulate_trajectory(
-        traj,
-        calibration=calibration_true,
-        err=err,
-        seed=rng,
-        device=device,
-        trial="calibration_session",
-    )
-    return sim.recording, holds, sim.truth
-
-
-def fitted_calibration_for(
-    sim: Simulation, seed: int | Sequence[int] = 0, **session_kwargs: object
-) -> tuple[SubjectCalibration, CalibrationReport]:
-    """Simulate a calibration session for a simulation's subject and fit it.
-
-    The session sees the subject's true calibration (``sim.truth.calibration``); the segment
-    lengths are taken as measured (the true ones), as a session does not estimate them.
-
-    Args:
-        sim: a simulated trial.
-        seed: seed of the session.
-        **session_kwargs: passed to :func:`simulate_session`.
-
-    Returns:
-        The fitted calibration and its quality report.
-    """
-    from olearm.calibration_fit import calibrate
-
-    true = sim.truth.calibration
-    rec, holds, _ = simulate_session(true, seed=seed, **session_kwargs)  # type: ignore[arg-type]
-    session = CalibrationSession(rec, tuple(holds), "simulated", "simulated")
-    return calibrate(session, lengths=true.lengths)

@@ -12,7 +12,8 @@ import pytest
 from olearm.calibration import SubjectCalibration
 from olearm.calibration_cli import main
 from olearm.calibration_io import load_calibration_report
-from olearm.calibration_session import read_poses, simulate_session, write_poses
+from olearm.calibration_session import read_poses, write_poses
+from olearm.calibration_sim import simulate_session
 from olearm.estimation.track import track
 from olearm.recording import write_recording
 from olearm.simulate import sample_subject, simulate_trajectory

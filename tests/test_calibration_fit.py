@@ -15,8 +15,8 @@ from olearm.calibration_session import (
     GESTURE_ANGLES_DEG,
     CalibrationSession,
     PoseHold,
-    simulate_session,
 )
+from olearm.calibration_sim import simulate_session
 from olearm.errors import OlearmError
 from olearm.simulate import sample_subject
 

@@ -21,9 +21,9 @@ from olearm.calibration_session import (
     PoseHold,
     parse_poses,
     read_poses,
-    simulate_session,
     write_poses,
 )
+from olearm.calibration_sim import simulate_session
 from olearm.simulate import sample_subject
 
 HEADER = "t_start,t_end,pose,joint,angle_deg\n"
