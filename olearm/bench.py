@@ -35,10 +35,14 @@ DYNAMIC_SPEED_M_S = 0.2
 """Wrist-centre speed above which a sample counts as dynamic [m/s]."""
 
 BENCH_METHODS = ("ekf", "smoother", "paper", "ekf_naive")
+PROTOCOL_SEED = 2009
+"""Seed of the paper_protocol dataset (as in :func:`olearm.simulate.simulate_protocol`)."""
+UE_ADL_SEED = 2021
+"""Seed of the ue_adl dataset's simulated sensors and subjects."""
 
 
 def ue_adl_simulations(
-    seed: int = 2021, names: Sequence[str] | None = None, max_samples: int | None = None
+    seed: int = UE_ADL_SEED, names: Sequence[str] | None = None, max_samples: int | None = None
 ) -> list[Simulation]:
     """Simulated recordings driven by the shipped real motion clips."""
     from olearm.simulate import simulate_mocap
@@ -104,7 +108,7 @@ def score(
     }
 
 
-def _fitted_calibrations(sims: Sequence[Simulation]) -> list[SubjectCalibration]:
+def _fitted_calibrations(sims: Sequence[Simulation], seed: int) -> list[SubjectCalibration]:
     """One fitted calibration per subject (a simulated session each), per simulation."""
     from olearm.calibration_sim import fitted_calibration_for
 
@@ -113,7 +117,7 @@ def _fitted_calibrations(sims: Sequence[Simulation]) -> list[SubjectCalibration]
     for k, sim in enumerate(sims):
         key = id(sim.truth.calibration)
         if key not in by_subject:
-            by_subject[key] = fitted_calibration_for(sim, seed=[4242, k])[0]
+            by_subject[key] = fitted_calibration_for(sim, seed=[seed, k])[0]
         out.append(by_subject[key])
     return out
 
@@ -126,6 +130,7 @@ def run_bench(
     progress: bool = False,
     extra: dict[str, Callable[[], list[Simulation]]] | None = None,
     fitted: bool = True,
+    seed: int | None = None,
 ) -> dict[str, object]:
     """Run the benchmark.
 
@@ -137,19 +142,26 @@ def run_bench(
         extra: additional named datasets.
         fitted: also track with calibrations fitted from simulated calibration sessions
             (one per subject), next to the true ones.
+        seed: re-seed the simulated subjects, sensor errors and sessions of both datasets
+            (None: the fixed seeds whose results the README reports). The spread over
+            seeds shows how much of a difference is the draw.
 
     Returns:
         ``{"datasets": {name: {"methods": {method: {...}}}}, ...}``.
     """
+    pp_seed = PROTOCOL_SEED if seed is None else seed
+    ue_seed = UE_ADL_SEED if seed is None else seed
     if quick:
         datasets: dict[str, Callable[[], list[Simulation]]] = {
-            "paper_protocol": lambda: simulate_protocol(1, 1)[0],
-            "ue_adl": lambda: ue_adl_simulations(names=None, max_samples=300)[:2],
+            "paper_protocol": lambda: simulate_protocol(1, 1, seed=pp_seed)[0],
+            "ue_adl": lambda: ue_adl_simulations(ue_seed, names=None, max_samples=300)[:2],
         }
     else:
         datasets = {
-            "paper_protocol": lambda: [s for row in simulate_protocol(5, 10) for s in row],
-            "ue_adl": lambda: ue_adl_simulations(),
+            "paper_protocol": lambda: [
+                s for row in simulate_protocol(5, 10, seed=pp_seed) for s in row
+            ],
+            "ue_adl": lambda: ue_adl_simulations(ue_seed),
         }
     datasets.update(extra or {})
     out: dict[str, object] = {}
@@ -158,7 +170,7 @@ def run_bench(
         sims = make()
         res = {m: score(sims, m, config, progress) for m in methods}
         if fitted:
-            cals = _fitted_calibrations(sims)
+            cals = _fitted_calibrations(sims, 4242 if seed is None else seed)
             for m in ("ekf", "smoother"):
                 if m in methods:
                     res[f"{m}_fitted_calibration"] = score(sims, m, config, progress, cals)
@@ -168,6 +180,7 @@ def run_bench(
         out[name] = {"methods": res, "trials": len(sims)}
     return {
         "datasets": out,
+        "seeds": {"paper_protocol": pp_seed, "ue_adl": ue_seed},
         "dynamic_threshold_m_s": DYNAMIC_SPEED_M_S,
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "wall_time_s": time.perf_counter() - t_start,

@@ -187,7 +187,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     else:
         methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
         res = run_bench(
-            quick=args.quick, progress=not args.json, methods=methods, fitted=not args.no_fitted
+            quick=args.quick,
+            progress=not args.json,
+            methods=methods,
+            fitted=not args.no_fitted,
+            seed=args.seed,
         )
     text = json.dumps(res, indent=2)
     if args.output:
@@ -357,6 +361,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--methods", help="comma-separated subset of ekf,smoother,paper,ekf_naive")
     b.add_argument(
         "--no-fitted", action="store_true", help="skip tracking with fitted calibrations"
+    )
+    b.add_argument(
+        "--seed", type=int, help="re-seed the simulated data (default: the reported seeds)"
     )
     b.add_argument(
         "--calibration",

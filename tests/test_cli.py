@@ -99,6 +99,24 @@ def test_bench_quick_writes_the_json_contract(
                 assert np.isfinite(r[key])
         assert methods["ekf"]["speedup_vs_naive"] > 1.0
         assert "ekf_fitted_calibration" in methods
+    assert d["seeds"] == {"paper_protocol": 2009, "ue_adl": 2021}
+
+
+def test_bench_seed_redraws_the_simulated_data() -> None:
+    from olearm.bench import run_bench
+
+    def rmse(seed: int | None) -> list[float]:
+        res = run_bench(quick=True, methods=("paper",), fitted=False, seed=seed)
+        assert res["seeds"] == {  # type: ignore[comparison-overlap]
+            "paper_protocol": 2009 if seed is None else seed,
+            "ue_adl": 2021 if seed is None else seed,
+        }
+        ds = res["datasets"]
+        return [ds[k]["methods"]["paper"]["rmse_deg_mean"] for k in ds]  # type: ignore[index]
+
+    base = rmse(None)
+    assert rmse(None) == base  # deterministic
+    assert all(a != b for a, b in zip(rmse(7), base, strict=True))
 
 
 def test_live_simulated(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
