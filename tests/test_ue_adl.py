@@ -198,7 +198,7 @@ def test_shipped_trials() -> None:
 
 
 def test_save_load_round_trip(tmp_path: Path) -> None:
-    from olearm.ue_adl import _load_npz
+    from olearm.mocap_trial import _load_npz
 
     tr = load_trial("ADL001FR1")
     save_trial(tr, tmp_path / "x.npz", dtype=np.float64)

@@ -36,6 +36,7 @@ from olearm.mocap import (  # noqa: E402
     lowpass,
     read_vicon_csv,
 )
+from olearm.mocap_trial import _load_npz  # noqa: E402
 from olearm.ue_adl import (  # noqa: E402
     ACCEL_CUTOFF_HZ,
     JOINT_LIMITS_DEG,
@@ -44,7 +45,6 @@ from olearm.ue_adl import (  # noqa: E402
     SEGMENTS,
     MocapTrial,
     _arm_frames,
-    _load_npz,
     _poses,
     calibrate_subject,
     read_adlinfo,
