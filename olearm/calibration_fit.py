@@ -229,6 +229,9 @@ def _reference(
     """Reference joint vectors [rad] and prior SDs: goniometer, else fitted OLE, else nominal."""
     q = np.array([d.hold.q_reference for d in data])
     sd = np.full(q.shape, math.radians(pose_sd_deg))
+    for i, d in enumerate(data):
+        for j in d.hold.goniometer_deg:  # a reading of any joint beats the nominal pose
+            sd[i, JOINT_NAMES.index(j)] = math.radians(GONIOMETER_SD_DEG)
     for k, j in enumerate(OLE_JOINTS):
         c = JOINT_NAMES.index(j)
         for i, d in enumerate(data):

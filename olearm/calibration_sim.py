@@ -21,7 +21,7 @@ from olearm.calibration_session import (
     PoseHold,
     _suggest,
 )
-from olearm.errors import OlearmError
+from olearm.errors import OlearmError, UnknownNameError
 from olearm.recording import DeviceConstants, Recording
 from olearm.trajectory import JointTrajectory, min_jerk
 
@@ -42,6 +42,7 @@ def simulate_session(
     seed: int | Sequence[int] | np.random.Generator = 0,
     pose_sd_deg: float = 3.0,
     goniometer_sd_deg: float = 1.0,
+    read_joints: Sequence[str] = (),
     rate_hz: float = 100.0,
     err: SensorErrorModel | None = None,
     device: DeviceConstants | None = None,
@@ -51,7 +52,8 @@ def simulate_session(
     The subject moves between the poses with minimum-jerk transitions of ``move_s`` and holds
     each for ``hold_s``; the actual pose of each hold is the nominal one plus N(0, pose_sd_deg)
     per joint (clipped to the joint limits). Holds of an OLE gesture carry a goniometer reading
-    of that joint: the actual angle plus N(0, goniometer_sd_deg).
+    of that joint: the actual angle plus N(0, goniometer_sd_deg); so does every hold for each
+    joint of ``read_joints``.
 
     Args:
         calibration_true: the subject's true calibration (as in its trials).
@@ -61,6 +63,9 @@ def simulate_session(
         seed: seed of every random draw.
         pose_sd_deg: SD of the subject's pose error per joint and hold [deg].
         goniometer_sd_deg: SD of the goniometer reading error [deg].
+        read_joints: joints the goniometer also reads in every hold (e.g.
+            ``("forearm_pronation", "wrist_deviation")``), which pins the mountings about
+            those joints' axes (docs/calibration.md).
         rate_hz: polling rate [Hz].
         err: sensor error magnitudes (the simulator's defaults if None).
         device: device constants (the defaults if None).
@@ -75,6 +80,9 @@ def simulate_session(
         raise OlearmError("a session needs at least one pose")
     if hold_s <= 0 or move_s <= 0:
         raise OlearmError("hold_s and move_s must be > 0 s")
+    for j in read_joints:
+        if j not in JOINT_NAMES:
+            raise UnknownNameError("joint", j, list(JOINT_NAMES))
     lo = np.array([j.lower for j in JOINTS])
     hi = np.array([j.upper for j in JOINTS])
     times, via, holds = [], [], []
@@ -90,6 +98,10 @@ def simulate_session(
         if pose.ole_joint is not None:
             actual = math.degrees(q[JOINT_NAMES.index(pose.ole_joint)])
             gonio[pose.ole_joint] = actual + float(rng.normal(0.0, goniometer_sd_deg))
+        for j in read_joints:
+            if j not in gonio:
+                actual = math.degrees(q[JOINT_NAMES.index(j)])
+                gonio[j] = actual + float(rng.normal(0.0, goniometer_sd_deg))
         holds.append(PoseHold(t, t + hold_s, name, gonio))
         t += hold_s + move_s
     tt, q, qd, qdd = min_jerk(times, np.array(via), rate_hz)

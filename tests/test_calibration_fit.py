@@ -185,3 +185,21 @@ def test_a_subject_with_a_carrying_angle_is_fitted_on_their_own_model() -> None:
         }
     assert max(errs["own"].values()) <= 1.0, errs
     assert errs["plain"]["forearm_sensor"] > 2.0, errs
+
+
+def test_goniometer_readings_of_any_joint_tighten_the_mountings() -> None:
+    """A reading of pronation and deviation in every hold pins the mountings about those
+    axes, which otherwise only the 3° pose prior averaged over holds can."""
+    true, _ = sample_subject(np.random.default_rng(2024))
+    sds = {}
+    for joints in ((), ("forearm_pronation", "wrist_deviation")):
+        rec, holds, _ = simulate_session(true, seed=7, read_joints=joints)
+        if joints:
+            assert all(set(joints) <= set(h.goniometer_deg) for h in holds)
+        session = CalibrationSession(rec, tuple(holds), "sim.csv", "sim_poses.csv")
+        _, report = calibrate(session, lengths=true.lengths)
+        sds[joints] = np.array(report.accel["forearm_sensor"].mounting_sd_deg)
+    # the forearm module's x axis is the forearm's long axis, the pronation axis
+    assert sds[("forearm_pronation", "wrist_deviation")][0] < 0.6 * sds[()][0], sds
+    with pytest.raises(OlearmError, match="unknown joint"):
+        simulate_session(true, read_joints=("elbow",))
