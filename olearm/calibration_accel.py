@@ -6,6 +6,7 @@ deviations (see :mod:`olearm.calibration_fit`, which uses these).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -15,6 +16,8 @@ from scipy.spatial.transform import Rotation
 from olearm.arm_urdf import SENSOR_FRAMES
 from olearm.errors import CalibrationError
 from olearm.model import ArmModel
+
+__all__ = ["HOLD_DIRECTION_SD_DEG", "ChainFit", "fit_chain"]
 
 HOLD_DIRECTION_SD_DEG = 0.7
 """Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
@@ -171,3 +174,52 @@ def _bundle(
     cov = np.linalg.solve(sol.jac.T @ sol.jac, np.eye(sol.x.size)[:, :9])  # priors: SPD
     sd = np.sqrt(np.diag(cov[:9])).reshape(3, 3)
     return mounts(sol.x), sd, sol.x[9:].reshape(n, nq)
+
+
+@dataclass(frozen=True)
+class ChainFit:
+    """The accelerometer fit of all three modules on one arm model.
+
+    Attributes:
+        fits: per module (bias [g], gain K, initial mounting, bias SD [g]).
+        v: corrected unit gravity per hold and module (n, 3, 3).
+        norm_mg: |K⁻¹(r − b)| − 1 g per hold and module [mg] (n, 3).
+        R: refined mountings (3, 3, 3).
+        mount_sd: their SD per axis [rad] (3, 3).
+        dq: per-hold joint deviations [rad] (n, nq).
+        u: model gravity at the reference poses (n, 3, 3).
+        cost: the refinement's weighted sum of squares at its optimum.
+    """
+
+    fits: list[tuple[np.ndarray, ...]]
+    v: np.ndarray
+    norm_mg: np.ndarray
+    R: np.ndarray
+    mount_sd: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    cost: float
+
+
+def fit_chain(
+    arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, r: np.ndarray, accel_model: str
+) -> ChainFit:
+    """Bias, gain and mounting per module, then the joint refinement of the mountings.
+
+    Args:
+        arm: the subject's arm model.
+        q_ref: reference joint vectors (n, nq) [rad].
+        q_sd: their prior SDs (n, nq) [rad].
+        r: hold-mean accelerometer readings (n, 3, 3) [g].
+        accel_model: "symmetric" or "diagonal".
+    """
+    u = _gravity(arm, q_ref)
+    fits = [_fit_module(f, r[:, k], u[:, k], accel_model) for k, f in enumerate(SENSOR_FRAMES)]
+    v = np.stack([np.linalg.solve(K, (r[:, k] - b).T).T for k, (b, K, _, _) in enumerate(fits)], 1)
+    norm_mg = (np.linalg.norm(v, axis=2) - 1.0) * 1e3
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    R, mount_sd, dq = _bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
+    d = np.einsum("kij,nkj->nki", R, v) - _gravity(arm, q_ref + dq)
+    sig = math.radians(HOLD_DIRECTION_SD_DEG)
+    cost = float(np.sum(d**2) / sig**2 + np.sum((dq / q_sd) ** 2))
+    return ChainFit(fits, v, norm_mg, R, mount_sd, dq, u, cost)

@@ -39,8 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--upper-arm-m", type=float, help="measured upper-arm length [m]")
     p.add_argument("--forearm-m", type=float, help="measured forearm length [m]")
     p.add_argument("--hand-m", type=float, help="measured hand length [m]")
-    p.add_argument(
+    carry = p.add_mutually_exclusive_group()
+    carry.add_argument(
         "--carrying-angle-deg", type=float, default=0.0, help="measured carrying angle [deg]"
+    )
+    carry.add_argument(
+        "--fit-carrying-angle", action="store_true", help="fit the carrying angle from the session"
     )
     p.add_argument("--ole-fit", choices=OLE_FITS, default="poly", help="OLE table fit (poly)")
     p.add_argument("--ole-degree", type=int, default=3, help="polynomial degree (3)")
@@ -73,11 +77,12 @@ def _run(args: argparse.Namespace) -> int:
     session = read_session(args.session, args.poses, allow_truncated=args.allow_truncated)
     cal, report = calibrate(
         session,
-        lengths=None if how == "default" else lengths,
+        lengths=None if how == "default" and not lengths.carrying_angle else lengths,
         ole_fit=args.ole_fit,
         ole_degree=args.ole_degree,
         accel_model=args.accel_model,
         pose_sd_deg=args.pose_sd_deg,
+        fit_carrying_angle=args.fit_carrying_angle,
         provenance={
             "segment_lengths": how,
             "session_sha256": _sha256(args.session),

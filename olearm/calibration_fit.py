@@ -29,18 +29,14 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 from scipy.spatial.transform import Rotation
 
 import olearm
 from olearm.anthropometry import SegmentLengths
 from olearm.arm_urdf import JOINT_NAMES, OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration import AccelCalibration, SubjectCalibration
-from olearm.calibration_accel import (
-    _bundle,
-    _fit_module,
-    _gravity,
-    _rms,
-)
+from olearm.calibration_accel import _rms, fit_chain
 from olearm.calibration_io import AccelFitReport, CalibrationReport, HoldReport, OleFitReport
 from olearm.calibration_ole import OLE_FITS, fit_ole_curve
 from olearm.calibration_session import POSES, CalibrationSession, PoseHold
@@ -333,6 +329,37 @@ def _hold_report(
     )  # fmt: skip
 
 
+CARRY_SEARCH_DEG = (-10.0, 30.0)
+"""Range searched by ``calibrate(..., fit_carrying_angle=True)`` [deg]."""
+
+
+def _fit_carrying_angle(
+    body: SegmentLengths,
+    side: str,
+    q_ref: np.ndarray,
+    q_sd: np.ndarray,
+    r: np.ndarray,
+    accel_model: str,
+) -> tuple[SegmentLengths, str]:
+    """The carrying angle minimising the chain fit's cost, and a provenance line."""
+
+    def cost(c_deg: float) -> float:
+        carried = dataclasses.replace(body, carrying_angle=math.radians(c_deg))
+        return fit_chain(ArmModel.default(side, lengths=carried), q_ref, q_sd, r, accel_model).cost
+
+    res = minimize_scalar(cost, bounds=CARRY_SEARCH_DEG, method="bounded", options={"xatol": 0.1})
+    c, h = float(res.x), 1.0
+    curv = cost(c + h) + cost(c - h) - 2.0 * float(res.fun)  # cost is a chi-square
+    sd = h * math.sqrt(2.0 / curv) if curv > 0 else float("inf")
+    if not CARRY_SEARCH_DEG[0] + 0.5 < c < CARRY_SEARCH_DEG[1] - 0.5:
+        raise CalibrationError(
+            f"the carrying angle fit ran to the end of its range ({c:.1f}°): the session does "
+            "not determine it; measure it and pass it in the segment lengths"
+        )
+    carried = dataclasses.replace(body, carrying_angle=math.radians(c))
+    return carried, f"fitted from the session: {c:.2f}° (SD {sd:.2f}°)"
+
+
 def calibrate(
     session: CalibrationSession,
     *,
@@ -344,6 +371,7 @@ def calibrate(
     trim_s: float = TRIM_S,
     limits: QualityLimits | None = None,
     provenance: Mapping[str, str] | None = None,
+    fit_carrying_angle: bool = False,
 ) -> tuple[SubjectCalibration, CalibrationReport]:
     """Fit a subject's calibration from a calibration session.
 
@@ -360,6 +388,9 @@ def calibrate(
         trim_s: samples this close to the ends of a hold are left out [s].
         limits: quality limits of the report.
         provenance: extra provenance entries for the calibration.
+        fit_carrying_angle: also fit the elbow's carrying angle (instead of taking the one
+            in ``lengths``): the value whose accelerometer chain fit is best, a bounded
+            scalar search (about 10 chain fits); value and SD go into the provenance.
 
     Returns:
         The calibration and its quality report.
@@ -386,15 +417,18 @@ def calibrate(
         mmpc = rec.meta.device.ole_mm_per_count
         ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
         ole_rep[j] = _ole_report(j, ole[j], resid, idx, session.holds, note, lim)
-    arm = ArmModel.default(rec.meta.side, lengths=lengths)  # its carrying angle turns the forearm
     q_ref, q_sd = _reference(data, ole, pose_sd_deg)
-    u = _gravity(arm, q_ref)
     r = np.array([d.accel_mean_g for d in data])
-    fits = [_fit_module(f, r[:, k], u[:, k], accel_model) for k, f in enumerate(SENSOR_FRAMES)]
-    v = np.stack([np.linalg.solve(K, (r[:, k] - b).T).T for k, (b, K, _, _) in enumerate(fits)], 1)
-    norm_mg = (np.linalg.norm(v, axis=2) - 1.0) * 1e3
-    v /= np.linalg.norm(v, axis=2, keepdims=True)
-    R, mount_sd, dq = _bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
+    body = lengths or SegmentLengths()
+    extra_prov: dict[str, str] = {}
+    if fit_carrying_angle:
+        body, extra_prov["carrying_angle"] = _fit_carrying_angle(
+            body, rec.meta.side, q_ref, q_sd, r, accel_model
+        )
+    arm = ArmModel.default(rec.meta.side, lengths=body)  # its carrying angle turns the forearm
+    chain = fit_chain(arm, q_ref, q_sd, r, accel_model)
+    fits, v, norm_mg, u = chain.fits, chain.v, chain.norm_mg, chain.u
+    R, mount_sd, dq = chain.R, chain.mount_sd, chain.dq
     cos = np.clip(np.einsum("kij,nkj,nki->nk", R, v, u), -1.0, 1.0)
     dir_deg = np.rad2deg(np.arccos(cos))
     accel: dict[str, AccelCalibration] = {}
@@ -419,7 +453,8 @@ def calibrate(
         "olearm_version": olearm.__version__,
         "ole_fit": ole_fit if ole_fit == "table" else f"poly{ole_degree}",
         "accel_model": accel_model,
+        **extra_prov,
         **dict(provenance or {}),
     }
-    cal = SubjectCalibration(ole, accel, lengths or SegmentLengths(), rec.meta.side, prov)
+    cal = SubjectCalibration(ole, accel, body, rec.meta.side, prov)
     return cal, CalibrationReport(ole_rep, accel_rep, holds, tuple(warnings))

@@ -50,10 +50,14 @@ def test_calibrate_then_track_matches_the_true_calibration(
     assert cal.lengths.upper_arm == up and cal.provenance["segment_lengths"] == "measured"
     assert len(cal.provenance["session_sha256"]) == 64
     assert load_calibration_report(d / "subject.json")["ok"] is True  # type: ignore[index]
-    carried = [*_args(d, out="carried.json"), "--height-m", "1.7", "--carrying-angle-deg", "9"]
+    carried = [*_args(d, out="carried.json"), "--carrying-angle-deg", "9"]
     assert main(carried) in (0, 1)  # the subject has no carrying angle: the fit may warn
     back = SubjectCalibration.load(d / "carried.json")
     assert np.rad2deg(back.lengths.carrying_angle) == pytest.approx(9.0)
+    assert main([*_args(d, out="fitted.json"), "--fit-carrying-angle"]) == 0
+    fitted = SubjectCalibration.load(d / "fitted.json")
+    assert abs(np.rad2deg(fitted.lengths.carrying_angle)) < 1.5  # the truth is 0
+    assert "fitted from the session" in fitted.provenance["carrying_angle"]
 
     trial = simulate_trajectory(paper_protocol(1, 0), calibration=true, seed=5)
     rmse = {}

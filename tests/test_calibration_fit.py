@@ -203,3 +203,21 @@ def test_goniometer_readings_of_any_joint_tighten_the_mountings() -> None:
     assert sds[("forearm_pronation", "wrist_deviation")][0] < 0.6 * sds[()][0], sds
     with pytest.raises(OlearmError, match="unknown joint"):
         simulate_session(true, read_joints=("elbow",))
+
+
+def test_the_carrying_angle_is_fitted_from_the_session() -> None:
+    base, _ = sample_subject(np.random.default_rng(2024))
+    lengths = dataclasses.replace(base.lengths, carrying_angle=np.deg2rad(12.0))
+    true = dataclasses.replace(base, lengths=lengths)
+    rec, holds, _ = simulate_session(true, seed=7)
+    session = CalibrationSession(rec, tuple(holds), "sim.csv", "sim_poses.csv")
+    cal, _ = calibrate(session, lengths=base.lengths, fit_carrying_angle=True)
+    assert abs(np.rad2deg(cal.lengths.carrying_angle) - 12.0) < 1.5
+    assert cal.provenance["carrying_angle"].startswith("fitted from the session")
+    assert (cal.lengths.upper_arm, cal.lengths.forearm) == (
+        base.lengths.upper_arm,
+        base.lengths.forearm,
+    )
+    for f, a in cal.accel.items():
+        dR = _effective_mount(true, f).T @ a.R_model_sensor
+        assert np.rad2deg(Rotation.from_matrix(dR).magnitude()) <= 1.0, f
