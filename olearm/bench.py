@@ -34,7 +34,7 @@ __all__ = ["BENCH_METHODS", "DYNAMIC_SPEED_M_S", "run_bench", "score", "ue_adl_s
 DYNAMIC_SPEED_M_S = 0.2
 """Wrist-centre speed above which a sample counts as dynamic [m/s]."""
 
-BENCH_METHODS = ("ekf", "smoother", "paper", "ekf_naive")
+BENCH_METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
 PROTOCOL_SEED = 2009
 """Seed of the paper_protocol dataset (as in :func:`olearm.simulate.simulate_protocol`)."""
 UE_ADL_SEED = 2021

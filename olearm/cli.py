@@ -358,7 +358,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--quick", action="store_true", help="tiny datasets (smoke test)")
     b.add_argument("-o", "--output", help="also write the JSON here")
-    b.add_argument("--methods", help="comma-separated subset of ekf,smoother,paper,ekf_naive")
+    b.add_argument(
+        "--methods", help="comma-separated subset of ekf,smoother,fixed_lag,paper,ekf_naive"
+    )
     b.add_argument(
         "--no-fitted", action="store_true", help="skip tracking with fitted calibrations"
     )

@@ -312,3 +312,33 @@ def test_estimate_csv_refuses_mismatched_columns(tmp_path: object) -> None:
     (out / "c.csv").write_text("t,elbow_flexion_deg\n0,1\n0.01,2\n")
     est = Estimate.read_csv(out / "c.csv")
     assert est.joint_names == ("elbow_flexion",) and np.isnan(est.q_sd).all()
+
+
+def test_fixed_lag_smoother_between_filter_and_full_smoother() -> None:
+    from olearm.estimation.ekf import run_ekf
+    from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
+
+    sim = simulate_trajectory(paper_protocol(3, 0), seed=12)
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    meas = cal.apply(sim.recording)
+    run = run_ekf(meas, arm, keep_covariances=True)
+    n = run.x.shape[0]
+    x0, _ = fixed_lag_smooth(run, 0, arm.lower, arm.upper)
+    np.testing.assert_array_equal(x0, run.x)  # lag 0 is the filter
+    x_full, sd_full = fixed_lag_smooth(run, n, arm.lower, arm.upper)
+    x_rts, sd_rts = rts_smooth(run, arm.lower, arm.upper)
+    np.testing.assert_allclose(x_full, x_rts, atol=1e-9)  # lag >= n is the full smoother
+    np.testing.assert_allclose(sd_full, sd_rts, atol=1e-9)
+    truth = sim.truth.traj.q[:n]
+    rmse = {
+        m: _rmse_deg(track_measurements(meas, arm, m).q, truth).mean()
+        for m in ("ekf", "fixed_lag", "smoother")
+    }
+    assert rmse["smoother"] < rmse["fixed_lag"] < rmse["ekf"], rmse
+    lagged = track_measurements(meas, arm, "fixed_lag", EkfConfig(fixed_lag_s=0.05))
+    assert lagged.method == "fixed_lag" and np.all(lagged.q_sd <= run.sd[:, :7] + 1e-12)
+    with pytest.raises(OlearmError, match="fixed_lag_s"):
+        track_measurements(meas, arm, "fixed_lag", EkfConfig(fixed_lag_s=-1.0))
+    with pytest.raises(OlearmError, match="lag_steps"):
+        fixed_lag_smooth(run, -1)

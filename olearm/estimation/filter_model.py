@@ -62,6 +62,8 @@ class EkfConfig:
         init_sd_q: initial angle SD [rad] (after the static initial fit).
         init_sd_v: initial rate SD [rad/s].
         init_sd_a: initial acceleration SD [rad/s²].
+        fixed_lag_s: lag of the "fixed_lag" method [s]: each estimate uses the data up to
+            this much later.
     """
 
     process: str = "singer"
@@ -82,6 +84,7 @@ class EkfConfig:
     init_sd_q: float = float(np.deg2rad(10.0))
     init_sd_v: float = 0.5
     init_sd_a: float = 5.0
+    fixed_lag_s: float = 0.1
 
 
 class FilterModel:
@@ -123,6 +126,8 @@ class FilterModel:
         self.H0[12 + np.arange(nq), np.arange(nq)] = 1.0
         half = (arm.upper - arm.lower) / 2
         self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
+        if not (np.isfinite(cfg.fixed_lag_s) and cfg.fixed_lag_s >= 0):
+            raise OlearmError(f"fixed_lag_s must be >= 0 s, got {cfg.fixed_lag_s}")
         if cfg.prior_every < 1:
             raise OlearmError(f"prior_every must be >= 1, got {cfg.prior_every}")
         self.prior_every = int(cfg.prior_every)

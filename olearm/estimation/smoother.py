@@ -1,4 +1,5 @@
-"""Rauch-Tung-Striebel smoother over an EKF pass (filterpy has none for the EKF)."""
+"""Rauch-Tung-Striebel smoother over an EKF pass (filterpy has none for the EKF), full or
+fixed-lag."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import numpy as np
 from olearm.errors import OlearmError
 from olearm.estimation.ekf import FilterRun
 
-__all__ = ["rts_smooth"]
+__all__ = ["fixed_lag_smooth", "rts_smooth"]
 
 
 def rts_smooth(
@@ -45,3 +46,54 @@ def rts_smooth(
             xs[k, :nq] = np.clip(xs[k, :nq], lower, upper)
     sd = np.sqrt(np.clip(np.einsum("nii->ni", Ps), 0.0, None))
     return xs, sd
+
+
+def fixed_lag_smooth(
+    run: FilterRun,
+    lag_steps: int,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-lag smoothed states and SDs: step k estimated from the data up to k + lag.
+
+    The RTS recursion of :func:`rts_smooth` run back from step k + L to k only, so the
+    estimate at k uses no measurement later than k + L: what a live tracker delayed by L
+    steps could show. L = 0 is the filter; L >= n is the full RTS smoother. Uses the same
+    forward pass (``keep_covariances=True``).
+
+    Args:
+        run: the forward pass.
+        lag_steps: the lag L [steps], >= 0.
+        lower: joint lower limits [rad] to enforce on the smoothed angles.
+        upper: joint upper limits [rad].
+
+    Returns:
+        x_L (n, dim_x) and sd_L (n, dim_x); the last L steps, which have less than L steps
+        after them, are smoothed with what there is.
+    """
+    if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
+        raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
+    if lag_steps < 0:
+        raise OlearmError(f"lag_steps must be >= 0, got {lag_steps}")
+    n = run.x.shape[0]
+    first = int(run.info.get("first_step", 0))
+    F = run.F
+    C = np.zeros_like(run.P_post)
+    for k in range(first, n - 1):
+        C[k] = np.linalg.solve(run.P_prior[k + 1], F @ run.P_post[k]).T
+    xs_all = run.x.copy()
+    sd_all = run.sd.copy()
+    nq = lower.size if lower is not None else 0
+    for k in range(first, n - 1):
+        end = min(k + lag_steps, n - 1)
+        if end == k:
+            continue
+        xs, Ps = run.x[end].copy(), run.P_post[end].copy()
+        for j in range(end - 1, k - 1, -1):
+            xs = run.x[j] + C[j] @ (xs - run.x_prior[j + 1])
+            Ps = run.P_post[j] + C[j] @ (Ps - run.P_prior[j + 1]) @ C[j].T
+            if lower is not None and upper is not None:
+                xs[:nq] = np.clip(xs[:nq], lower, upper)
+        xs_all[k] = xs
+        sd_all[k] = np.sqrt(np.clip(np.diag(Ps), 0.0, None))
+    return xs_all, sd_all

@@ -1,4 +1,5 @@
-"""``olearm.track``: recording -> joint state, by EKF, RTS smoother or the paper's method."""
+"""``olearm.track``: recording -> joint state, by EKF, RTS smoother (full or fixed-lag) or the
+paper's method."""
 
 from __future__ import annotations
 
@@ -11,13 +12,13 @@ from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.ekf import FilterRun, run_ekf
 from olearm.estimation.estimate import Estimate
 from olearm.estimation.filter_model import EkfConfig
-from olearm.estimation.smoother import rts_smooth
+from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
 from olearm.model import ArmModel
 from olearm.recording import Recording
 
 __all__ = ["METHODS", "track", "track_measurements"]
 
-METHODS = ("ekf", "smoother", "paper", "ekf_naive")
+METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
 
 
 def _counts(run: FilterRun) -> dict[str, int]:
@@ -57,7 +58,7 @@ def track_measurements(
         meas,
         arm,
         config,
-        keep_covariances=method == "smoother",
+        keep_covariances=method in ("smoother", "fixed_lag"),
         naive=method == "ekf_naive",
         progress=progress,
         on_step=on_step,
@@ -65,6 +66,10 @@ def track_measurements(
     x, sd = run.x, run.sd
     if method == "smoother":
         x, sd = rts_smooth(run, arm.lower, arm.upper)
+    elif method == "fixed_lag":
+        cfg = config or EkfConfig()
+        lag = round(cfg.fixed_lag_s / run.info["dt"])
+        x, sd = fixed_lag_smooth(run, lag, arm.lower, arm.upper)
     return Estimate(
         t=run.t,
         q=x[:, :nq].copy(),
@@ -95,9 +100,10 @@ def track(
         recording: the raw recording.
         arm: arm model; the default arm of the calibration's side and lengths if None.
         calibration: the subject's calibration; nominal values if None.
-        method: "ekf" (forward filter), "smoother" (EKF + RTS, offline), "paper" (the
-            paper's eq. 4 + eqs. 6-11 decomposition), or "ekf_naive" (the EKF with
-            finite-difference Jacobians, for benchmarking).
+        method: "ekf" (forward filter), "smoother" (EKF + RTS, offline), "fixed_lag" (EKF +
+            RTS over the next ``config.fixed_lag_s`` only: what a live view delayed by that
+            lag could show), "paper" (the paper's eq. 4 + eqs. 6-11 decomposition), or
+            "ekf_naive" (the EKF with finite-difference Jacobians, for benchmarking).
         config: EKF tuning.
         progress: show a progress bar.
 
