@@ -347,7 +347,9 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("track", help="recording CSV -> joint angles CSV")
     t.add_argument("recording")
     t.add_argument("-o", "--output", required=True, help="angles CSV to write")
-    t.add_argument("--method", default="ekf", choices=["ekf", "smoother", "paper", "ekf_naive"])
+    t.add_argument(
+        "--method", default="ekf", choices=["ekf", "smoother", "fixed_lag", "paper", "ekf_naive"]
+    )
     t.add_argument("--calibration", help="subject calibration JSON (olearm calibrate)")
     t.add_argument("--mot", help="also write an OpenSim .mot file")
     t.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")

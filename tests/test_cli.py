@@ -56,6 +56,9 @@ def test_simulate_track_and_exports(tmp_path: Path, capsys: pytest.CaptureFixtur
         head[0] == "t" and head[1] == "shoulder_plane_deg" and head[-1] == "wrist_deviation_sd_deg"
     )
     assert "endheader" in mot.read_text()
+    lagged = tmp_path / "lagged.csv"
+    assert main(["track", str(rec), "-o", str(lagged), "--method", "fixed_lag", "--quiet"]) == 0
+    assert lagged.read_text().splitlines()[0].split(",") == head
 
 
 def test_track_refuses_bad_input_with_exit_code_2(
