@@ -36,7 +36,7 @@ import olearm
 from olearm.anthropometry import SegmentLengths
 from olearm.arm_urdf import JOINT_NAMES, OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration import AccelCalibration, SubjectCalibration
-from olearm.calibration_accel import _rms, fit_chain
+from olearm.calibration_accel import ChainFit, _rms, fit_chain
 from olearm.calibration_io import AccelFitReport, CalibrationReport, HoldReport, OleFitReport
 from olearm.calibration_ole import OLE_FITS, fit_ole_curve
 from olearm.calibration_session import POSES, CalibrationSession, PoseHold
@@ -340,12 +340,15 @@ def _fit_carrying_angle(
     q_sd: np.ndarray,
     r: np.ndarray,
     accel_model: str,
-) -> tuple[SegmentLengths, str]:
-    """The carrying angle minimising the chain fit's cost, and a provenance line."""
+) -> tuple[SegmentLengths, ChainFit, str]:
+    """The carrying angle minimising the chain fit's cost, its chain fit, a provenance line."""
+    chains: dict[float, ChainFit] = {}
 
     def cost(c_deg: float) -> float:
         carried = dataclasses.replace(body, carrying_angle=math.radians(c_deg))
-        return fit_chain(ArmModel.default(side, lengths=carried), q_ref, q_sd, r, accel_model).cost
+        arm = ArmModel.default(side, lengths=carried)
+        chains[c_deg] = fit_chain(arm, q_ref, q_sd, r, accel_model)
+        return chains[c_deg].cost
 
     res = minimize_scalar(cost, bounds=CARRY_SEARCH_DEG, method="bounded", options={"xatol": 0.1})
     c, h = float(res.x), 1.0
@@ -357,7 +360,7 @@ def _fit_carrying_angle(
             "not determine it; measure it and pass it in the segment lengths"
         )
     carried = dataclasses.replace(body, carrying_angle=math.radians(c))
-    return carried, f"fitted from the session: {c:.2f}° (SD {sd:.2f}°)"
+    return carried, chains[float(res.x)], f"fitted from the session: {c:.2f}° (SD {sd:.2f}°)"
 
 
 def calibrate(
@@ -421,12 +424,14 @@ def calibrate(
     r = np.array([d.accel_mean_g for d in data])
     body = lengths or SegmentLengths()
     extra_prov: dict[str, str] = {}
-    if fit_carrying_angle:
-        body, extra_prov["carrying_angle"] = _fit_carrying_angle(
+    if fit_carrying_angle:  # the search keeps the chain fit at its optimum
+        body, chain, extra_prov["carrying_angle"] = _fit_carrying_angle(
             body, rec.meta.side, q_ref, q_sd, r, accel_model
         )
-    arm = ArmModel.default(rec.meta.side, lengths=body)  # its carrying angle turns the forearm
-    chain = fit_chain(arm, q_ref, q_sd, r, accel_model)
+    else:  # the subject's carrying angle turns the forearm: fit on the subject's model
+        chain = fit_chain(
+            ArmModel.default(rec.meta.side, lengths=body), q_ref, q_sd, r, accel_model
+        )
     fits, v, norm_mg, u = chain.fits, chain.v, chain.norm_mg, chain.u
     R, mount_sd, dq = chain.R, chain.mount_sd, chain.dq
     cos = np.clip(np.einsum("kij,nkj,nki->nk", R, v, u), -1.0, 1.0)

@@ -28,24 +28,43 @@ def rts_smooth(
     Returns:
         x_s (n, dim_x) and sd_s (n, dim_x).
     """
-    if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
-        raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
-    n, _dim = run.x.shape
-    F = run.F
+    C, first = _gains(run)
+    n = run.x.shape[0]
     xs = run.x.copy()
-    Ps = run.P_post.copy()
-    first = int(run.info.get("first_step", 0))
+    Ps = run.P_post.copy()  # type: ignore[union-attr]
     for k in range(n - 2, first - 1, -1):
-        Pk = run.P_post[k]
-        Pp = run.P_prior[k + 1]
-        C = np.linalg.solve(Pp, F @ Pk).T
-        xs[k] = run.x[k] + C @ (xs[k + 1] - run.x_prior[k + 1])
-        Ps[k] = Pk + C @ (Ps[k + 1] - Pp) @ C.T
-        if lower is not None and upper is not None:
-            nq = lower.size
-            xs[k, :nq] = np.clip(xs[k, :nq], lower, upper)
+        xs[k], Ps[k] = _back_step(run, C, k, xs[k + 1], Ps[k + 1], lower, upper)
     sd = np.sqrt(np.clip(np.einsum("nii->ni", Ps), 0.0, None))
     return xs, sd
+
+
+def _gains(run: FilterRun) -> tuple[np.ndarray, int]:
+    """Smoother gains C_k = P_k F' (P⁻_{k+1})⁻¹ for every step after the first, and that step."""
+    if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
+        raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
+    first = int(run.info.get("first_step", 0))
+    C = np.zeros_like(run.P_post)
+    for k in range(first, run.x.shape[0] - 1):
+        C[k] = np.linalg.solve(run.P_prior[k + 1], run.F @ run.P_post[k]).T
+    return C, first
+
+
+def _back_step(
+    run: FilterRun,
+    C: np.ndarray,
+    k: int,
+    x_next: np.ndarray,
+    P_next: np.ndarray,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RTS step: the smoothed state and covariance at k from those at k + 1."""
+    assert run.P_post is not None and run.P_prior is not None and run.x_prior is not None
+    x = run.x[k] + C[k] @ (x_next - run.x_prior[k + 1])
+    P = run.P_post[k] + C[k] @ (P_next - run.P_prior[k + 1]) @ C[k].T
+    if lower is not None and upper is not None:
+        x[: lower.size] = np.clip(x[: lower.size], lower, upper)
+    return x, P
 
 
 def fixed_lag_smooth(
@@ -71,29 +90,20 @@ def fixed_lag_smooth(
         x_L (n, dim_x) and sd_L (n, dim_x); the last L steps, which have less than L steps
         after them, are smoothed with what there is.
     """
-    if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
-        raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
     if lag_steps < 0:
         raise OlearmError(f"lag_steps must be >= 0, got {lag_steps}")
+    C, first = _gains(run)
+    assert run.P_post is not None
     n = run.x.shape[0]
-    first = int(run.info.get("first_step", 0))
-    F = run.F
-    C = np.zeros_like(run.P_post)
-    for k in range(first, n - 1):
-        C[k] = np.linalg.solve(run.P_prior[k + 1], F @ run.P_post[k]).T
     xs_all = run.x.copy()
     sd_all = run.sd.copy()
-    nq = lower.size if lower is not None else 0
     for k in range(first, n - 1):
         end = min(k + lag_steps, n - 1)
         if end == k:
             continue
         xs, Ps = run.x[end].copy(), run.P_post[end].copy()
         for j in range(end - 1, k - 1, -1):
-            xs = run.x[j] + C[j] @ (xs - run.x_prior[j + 1])
-            Ps = run.P_post[j] + C[j] @ (Ps - run.P_prior[j + 1]) @ C[j].T
-            if lower is not None and upper is not None:
-                xs[:nq] = np.clip(xs[:nq], lower, upper)
+            xs, Ps = _back_step(run, C, j, xs, Ps, lower, upper)
         xs_all[k] = xs
         sd_all[k] = np.sqrt(np.clip(np.diag(Ps), 0.0, None))
     return xs_all, sd_all
