@@ -73,7 +73,8 @@ class SegmentLengths:
             raise OlearmError(
                 f"carrying_angle = {math.degrees(c):.1f}° is outside the plausible range "
                 f"[{math.degrees(CARRYING_ANGLE_RANGE[0]):g}, "
-                f"{math.degrees(CARRYING_ANGLE_RANGE[1]):g}]° (it is in radians)"
+                f"{math.degrees(CARRYING_ANGLE_RANGE[1]):g}]° "
+                "(SegmentLengths.carrying_angle is in radians)"
             )
 
     @classmethod
