@@ -47,35 +47,50 @@ def _gain(p: np.ndarray, symmetric: bool) -> np.ndarray:
     return K
 
 
-def _fit_module(frame: str, r: np.ndarray, u: np.ndarray, model: str) -> tuple[np.ndarray, ...]:
-    """Bias, gain K and mounting of one module; returns (b, K, R, bias SD [g])."""
+def _fit_module(
+    frame: str, r: np.ndarray, u: np.ndarray, model: str, r_table: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Bias, gain K and mounting of one module; returns (b, K, R, bias SD [g]).
+
+    Args:
+        frame: sensor frame name (for messages).
+        r: hold-mean readings on the body (m, 3) [g].
+        u: model gravity direction at those holds (m, 3).
+        model: "symmetric" or "diagonal".
+        r_table: hold-mean readings on the table (m_t, 3) [g]: only |f| = 1 g is known.
+    """
     sym = model == "symmetric"
     n_k = 9 if sym else 6
+    r_all = np.concatenate([r, r_table])
+    m, m_t = r.shape[0], r_table.shape[0]
 
     def norm_resid(p: np.ndarray) -> np.ndarray:
-        return np.linalg.norm((r - p[:3]) / p[3:6], axis=1) - 1.0
+        return np.linalg.norm((r_all - p[:3]) / p[3:6], axis=1) - 1.0
 
     a = least_squares(norm_resid, np.r_[np.zeros(3), np.ones(3)], method="lm")
     v = (r - a.x[:3]) / a.x[3:6]
     R0 = _kabsch(v / np.linalg.norm(v, axis=1, keepdims=True), u)
-    sig = np.array([0.003, math.radians(3.0)])
+    sig = np.array([0.003, 0.003, math.radians(3.0)])  # |f| on body, on table; direction
 
     def resid(p: np.ndarray) -> np.ndarray:
-        f = np.linalg.solve(_gain(p, sym), (r - p[:3]).T).T
+        f = np.linalg.solve(_gain(p, sym), (r_all - p[:3]).T).T
         nf = np.linalg.norm(f, axis=1)
-        d = (f / nf[:, None]) @ (R0 @ Rotation.from_rotvec(p[n_k:]).as_matrix()).T - u
-        return np.concatenate([(nf - 1.0) / sig[0], d.ravel() / sig[1]])
+        d = (f[:m] / nf[:m, None]) @ (R0 @ Rotation.from_rotvec(p[n_k:]).as_matrix()).T - u
+        return np.concatenate(
+            [(nf[:m] - 1.0) / sig[0], (nf[m:] - 1.0) / sig[1], d.ravel() / sig[2]]
+        )
 
     p = np.r_[a.x, np.zeros(n_k - 3)]
-    m = r.shape[0]
-    dof = max(3 * m - p.size, 1) / (3 * m)
-    for _ in range(4):  # reweight |f| and direction residuals by their observed spread
+    dof = max(m_t + 3 * m - p.size, 1) / (m_t + 3 * m)
+    for _ in range(4):  # reweight each residual kind by its observed spread
         sol = least_squares(resid, p, method="lm")
         p = sol.x
+        e = sol.fun * np.repeat(sig, [m, m_t, 3 * m])
         new = np.array(
             [
-                max(_rms(sol.fun[:m] * sig[0]) / math.sqrt(dof), 5e-4),
-                max(_rms(sol.fun[m:] * sig[1]) * math.sqrt(1.5 / dof), 2e-3),
+                max(_rms(e[:m]) / math.sqrt(dof), 5e-4) if m else sig[0],
+                max(_rms(e[m : m + m_t]) / math.sqrt(dof), 5e-4) if m_t else sig[1],
+                max(_rms(e[m + m_t :]) * math.sqrt(1.5 / dof), 2e-3),
             ]
         )
         if np.allclose(new, sig, rtol=0.05):
@@ -184,6 +199,7 @@ class ChainFit:
         fits: per module (bias [g], gain K, initial mounting, bias SD [g]).
         v: corrected unit gravity per hold and module (n, 3, 3).
         norm_mg: |K⁻¹(r − b)| − 1 g per hold and module [mg] (n, 3).
+        table_norm_mg: the same at the table holds (n_t, 3).
         R: refined mountings (3, 3, 3).
         mount_sd: their SD per axis [rad] (3, 3).
         dq: per-hold joint deviations [rad] (n, nq).
@@ -194,6 +210,7 @@ class ChainFit:
     fits: list[tuple[np.ndarray, ...]]
     v: np.ndarray
     norm_mg: np.ndarray
+    table_norm_mg: np.ndarray
     R: np.ndarray
     mount_sd: np.ndarray
     dq: np.ndarray
@@ -202,7 +219,12 @@ class ChainFit:
 
 
 def fit_chain(
-    arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, r: np.ndarray, accel_model: str
+    arm: ArmModel,
+    q_ref: np.ndarray,
+    q_sd: np.ndarray,
+    r: np.ndarray,
+    accel_model: str,
+    r_table: np.ndarray | None = None,
 ) -> ChainFit:
     """Bias, gain and mounting per module, then the joint refinement of the mountings.
 
@@ -210,16 +232,27 @@ def fit_chain(
         arm: the subject's arm model.
         q_ref: reference joint vectors (n, nq) [rad].
         q_sd: their prior SDs (n, nq) [rad].
-        r: hold-mean accelerometer readings (n, 3, 3) [g].
+        r: hold-mean accelerometer readings on the body (n, 3, 3) [g].
         accel_model: "symmetric" or "diagonal".
+        r_table: hold-mean readings of table holds (n_t, 3, 3) [g] (none if None).
     """
+    rt = np.zeros((0, 3, 3)) if r_table is None else np.asarray(r_table, float)
     u = _gravity(arm, q_ref)
-    fits = [_fit_module(f, r[:, k], u[:, k], accel_model) for k, f in enumerate(SENSOR_FRAMES)]
-    v = np.stack([np.linalg.solve(K, (r[:, k] - b).T).T for k, (b, K, _, _) in enumerate(fits)], 1)
+    fits = [
+        _fit_module(f, r[:, k], u[:, k], accel_model, rt[:, k]) for k, f in enumerate(SENSOR_FRAMES)
+    ]
+
+    def corrected(x: np.ndarray) -> np.ndarray:
+        return np.stack(
+            [np.linalg.solve(K, (x[:, k] - b).T).T for k, (b, K, _, _) in enumerate(fits)], 1
+        )
+
+    v = corrected(r)
     norm_mg = (np.linalg.norm(v, axis=2) - 1.0) * 1e3
+    table_norm_mg = (np.linalg.norm(corrected(rt), axis=2) - 1.0) * 1e3
     v /= np.linalg.norm(v, axis=2, keepdims=True)
     R, mount_sd, dq = _bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
     d = np.einsum("kij,nkj->nki", R, v) - _gravity(arm, q_ref + dq)
     sig = math.radians(HOLD_DIRECTION_SD_DEG)
     cost = float(np.sum(d**2) / sig**2 + np.sum((dq / q_sd) ** 2))
-    return ChainFit(fits, v, norm_mg, R, mount_sd, dq, u, cost)
+    return ChainFit(fits, v, norm_mg, table_norm_mg, R, mount_sd, dq, u, cost)

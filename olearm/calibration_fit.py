@@ -95,8 +95,10 @@ class QualityLimits:
         hold_adjust_deg: joint change from the reference pose at any one hold [deg].
         bias_sd_mg: predicted SD of a fitted bias [mg].
         mounting_sd_deg: predicted SD of the mounting rotation about any axis [deg].
-        still_accel_sd_mg: SD of an accelerometer axis within a hold [mg].
+        still_accel_sd_mg: SD of an accelerometer axis within a hold on the body [mg].
+        still_table_sd_mg: the same in a table hold (nothing but sensor noise) [mg].
         still_ole_sd_deg: SD of an OLE angle within a hold [deg].
+        table_norm_mg: |f| - 1 g of a module in a table hold [mg].
     """
 
     ole_rms_deg: float = 2.0
@@ -109,6 +111,8 @@ class QualityLimits:
     mounting_sd_deg: float = 1.5
     still_accel_sd_mg: float = 60.0
     still_ole_sd_deg: float = 2.0
+    still_table_sd_mg: float = 15.0
+    table_norm_mg: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,7 @@ def _hold_data(session: CalibrationSession, trim_s: float) -> list[_HoldData]:
 
 
 def _check_required(holds: tuple[PoseHold, ...]) -> None:
-    have = {POSES[h.pose].q_deg for h in holds}
+    have = {POSES[h.pose].q_deg for h in holds if POSES[h.pose].on_body}
     missing = [p for p in REQUIRED_POSES if POSES[p].q_deg not in have]
     if missing:
         detail = "; ".join(f"'{p}' ({REQUIRED_POSES[p]})" for p in missing)
@@ -299,17 +303,19 @@ def _accel_report(
 
 
 def _hold_report(
-    i: int, d: _HoldData, dir_deg: np.ndarray, adjust_deg: float, ole: dict[str, OleSensor],
-    lim: QualityLimits,
+    i: int, d: _HoldData, dir_deg: np.ndarray, adjust_deg: float, norm_mg: np.ndarray,
+    ole: dict[str, OleSensor], lim: QualityLimits,
 ) -> HoldReport:  # fmt: skip
     acc = np.max(d.accel_sd_g, axis=1) * 1e3
     per_count = np.array([ole[j].mm_per_count * 1e-3 / ole[j].radius_m for j in OLE_JOINTS])
     ole_sd = np.rad2deg(d.count_sd * per_count)
     where = _where(i, d.hold)
+    on_body = POSES[d.hold.pose].on_body
+    still = lim.still_accel_sd_mg if on_body else lim.still_table_sd_mg
     warn = [
         f"{where}: {f} moved (SD {acc[k]:.0f} mg)"
         for k, f in enumerate(SENSOR_FRAMES)
-        if acc[k] > lim.still_accel_sd_mg
+        if acc[k] > still
     ]
     warn += [
         f"{where}: {j} moved (SD {ole_sd[k]:.1f}°)"
@@ -321,6 +327,12 @@ def _hold_report(
         for k, f in enumerate(SENSOR_FRAMES)
         if dir_deg[k] > lim.hold_dir_deg
     ]
+    if not on_body:
+        warn += [
+            f"{where}: {f} reads |f| - 1 g = {norm_mg[k]:+.0f} mg: not lying still?"
+            for k, f in enumerate(SENSOR_FRAMES)
+            if abs(norm_mg[k]) > lim.table_norm_mg
+        ]
     if adjust_deg > lim.hold_adjust_deg:
         warn.append(f"{where}: fits only {adjust_deg:.0f}° away from the pose: wrong pose?")
     return HoldReport(
@@ -340,6 +352,7 @@ def _fit_carrying_angle(
     q_sd: np.ndarray,
     r: np.ndarray,
     accel_model: str,
+    r_table: np.ndarray,
 ) -> tuple[SegmentLengths, ChainFit, str]:
     """The carrying angle minimising the chain fit's cost, its chain fit, a provenance line."""
     chains: dict[float, ChainFit] = {}
@@ -347,7 +360,7 @@ def _fit_carrying_angle(
     def cost(c_deg: float) -> float:
         carried = dataclasses.replace(body, carrying_angle=math.radians(c_deg))
         arm = ArmModel.default(side, lengths=carried)
-        chains[c_deg] = fit_chain(arm, q_ref, q_sd, r, accel_model)
+        chains[c_deg] = fit_chain(arm, q_ref, q_sd, r, accel_model, r_table)
         return chains[c_deg].cost
 
     res = minimize_scalar(cost, bounds=CARRY_SEARCH_DEG, method="bounded", options={"xatol": 0.1})
@@ -420,22 +433,30 @@ def calibrate(
         mmpc = rec.meta.device.ole_mm_per_count
         ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
         ole_rep[j] = _ole_report(j, ole[j], resid, idx, session.holds, note, lim)
-    q_ref, q_sd = _reference(data, ole, pose_sd_deg)
-    r = np.array([d.accel_mean_g for d in data])
+    on_body = np.array([POSES[d.hold.pose].on_body for d in data])
+    body_data = [d for d, b in zip(data, on_body, strict=True) if b]
+    q_ref, q_sd = _reference(body_data, ole, pose_sd_deg)
+    r = np.array([d.accel_mean_g for d in body_data])
+    r_table = np.array([d.accel_mean_g for d in data]).reshape(-1, 3, 3)[~on_body]
     body = lengths or SegmentLengths()
     extra_prov: dict[str, str] = {}
     if fit_carrying_angle:  # the search keeps the chain fit at its optimum
         body, chain, extra_prov["carrying_angle"] = _fit_carrying_angle(
-            body, rec.meta.side, q_ref, q_sd, r, accel_model
+            body, rec.meta.side, q_ref, q_sd, r, accel_model, r_table
         )
     else:  # the subject's carrying angle turns the forearm: fit on the subject's model
         chain = fit_chain(
-            ArmModel.default(rec.meta.side, lengths=body), q_ref, q_sd, r, accel_model
+            ArmModel.default(rec.meta.side, lengths=body), q_ref, q_sd, r, accel_model, r_table
         )
-    fits, v, norm_mg, u = chain.fits, chain.v, chain.norm_mg, chain.u
-    R, mount_sd, dq = chain.R, chain.mount_sd, chain.dq
+    fits, v, u = chain.fits, chain.v, chain.u
+    R, mount_sd = chain.R, chain.mount_sd
+    norm_mg = np.empty((len(data), 3))
+    norm_mg[on_body], norm_mg[~on_body] = chain.norm_mg, chain.table_norm_mg
     cos = np.clip(np.einsum("kij,nkj,nki->nk", R, v, u), -1.0, 1.0)
-    dir_deg = np.rad2deg(np.arccos(cos))
+    dir_deg = np.full((len(data), 3), np.nan)  # undefined on the table
+    dir_deg[on_body] = np.rad2deg(np.arccos(cos))
+    adjust = np.zeros(len(data))
+    adjust[on_body] = np.rad2deg(np.max(np.abs(chain.dq), axis=1))
     accel: dict[str, AccelCalibration] = {}
     accel_rep: dict[str, AccelFitReport] = {}
     for k, f in enumerate(SENSOR_FRAMES):
@@ -444,11 +465,17 @@ def calibrate(
             AccelErrors(b, np.diag(K).copy(), K / np.diag(K)[:, None]), R[k]
         )
         accel_rep[f] = _accel_report(
-            f, accel[f], norm_mg[:, k], dir_deg[:, k], bias_sd * 1e3, np.rad2deg(mount_sd[k]), lim
+            f,
+            accel[f],
+            norm_mg[:, k],
+            dir_deg[on_body, k],
+            bias_sd * 1e3,
+            np.rad2deg(mount_sd[k]),
+            lim,
         )
-    adjust = np.rad2deg(np.max(np.abs(dq), axis=1))
     holds = tuple(
-        _hold_report(i, d, dir_deg[i], float(adjust[i]), ole, lim) for i, d in enumerate(data)
+        _hold_report(i, d, dir_deg[i], float(adjust[i]), norm_mg[i], ole, lim)
+        for i, d in enumerate(data)
     )
     prov = {
         "kind": "fitted",

@@ -41,6 +41,9 @@ __all__ = [
     "POSES",
     "POSES_HEADER",
     "SESSIONS",
+    "TABLE_HOLDS",
+    "TABLE_MOVE_S",
+    "TABLE_POSE",
     "THOROUGH_SESSION",
     "CalibrationSession",
     "Pose",
@@ -65,12 +68,15 @@ class Pose:
         q_deg: nominal joint vector [deg], JOINT_NAMES order.
         description: how the subject takes the pose.
         ole_joint: the OLE joint this pose is a gesture of (None for static postures).
+        on_body: False for the table holds, in which the modules lie off the body in
+            orientations nobody measures (q_deg is then meaningless).
     """
 
     name: str
     q_deg: tuple[float, ...]
     description: str
     ole_joint: str | None = None
+    on_body: bool = True
 
     @property
     def q(self) -> np.ndarray:
@@ -120,7 +126,19 @@ def _library() -> dict[str, Pose]:
             vec[JOINT_NAMES.index(joint)] = a
             name = _gesture_name(joint, a)
             out[name] = Pose(name, tuple(vec), text.format(a=f"{a:g}"), joint)
+    out[TABLE_POSE] = Pose(
+        TABLE_POSE,
+        (0.0,) * len(JOINT_NAMES),
+        "before strapping on: the three modules lie still on a table, each in a new "
+        "orientation every hold (any orientation; over the holds each axis points up and down)",
+        on_body=False,
+    )
     return out
+
+
+TABLE_POSE = "table"
+"""The off-body pose: the multi-position static test of the accelerometers (bias and gain
+from |f| = 1 g alone, so the orientations need not be known)."""
 
 
 POSES: dict[str, Pose] = _library()
@@ -130,6 +148,11 @@ POSES: dict[str, Pose] = _library()
 def _sweep(joint: str, order: Sequence[float]) -> list[str]:
     return [_gesture_name(joint, a) for a in order]
 
+
+TABLE_HOLDS = 12
+"""Table holds per session plan: the six faces and six edges of each module."""
+TABLE_MOVE_S = 4.0
+"""Time to turn the three modules to their next table orientation [s]."""
 
 _STATIC_BLOCK = (
     "palm_up",
@@ -141,6 +164,7 @@ _STATIC_BLOCK = (
     "arm_hanging",
 )
 DEFAULT_SESSION: tuple[str, ...] = (
+    *(TABLE_POSE,) * TABLE_HOLDS,
     *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)),
     *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)),
     *_STATIC_BLOCK,
@@ -148,21 +172,26 @@ DEFAULT_SESSION: tuple[str, ...] = (
     *_STATIC_BLOCK,
     *_STATIC_BLOCK,
 )
-"""The default session (52 holds, about 3 min with 2 s holds and 1.5 s moves): each OLE
-gesture twice, the static block 3 times."""
+"""The quick session (64 holds, about 4 min with 2 s holds and 1.5 s moves, plus strapping
+the modules on): the table test, each OLE gesture twice, the static block 3 times. Enough
+for tracking (a fitted calibration costs under 0.2° RMSE on the bench) and for bias, gain
+and the OLE curves; mountings to about 1° on average but not for every subject (use
+:data:`THOROUGH_SESSION` for that)."""
 
 _THOROUGH_STATIC = tuple(_STATIC)
 THOROUGH_SESSION: tuple[str, ...] = (
+    *(TABLE_POSE,) * TABLE_HOLDS,
     *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)) * 3,
     *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)) * 2,
     *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)) * 2,
-    *_THOROUGH_STATIC * 4,
+    *_THOROUGH_STATIC * 6,
 )
-"""A longer session (117 holds, about 5 min with 1.5 s holds and 1 s moves) for a tighter
-mounting fit: a rotation of the forearm or hand module about the pronation or deviation axis
-is separated from the pose error of each hold only by averaging over holds
-(docs/calibration.md); the elbow sweep three times, the others twice, every static pose of
-the library four times."""
+"""The session for a study (151 holds, about 7 min with 1.5 s holds and 1 s moves, plus
+strapping the modules on): the table test, the elbow sweep three times, the others twice,
+every static pose of the library six times. The mountings need the many holds: a module's
+rotation about a joint axis that no reading pins (shoulder rotation, pronation, deviation)
+is separated from that joint's pose error in each hold only by averaging over holds
+(docs/calibration.md)."""
 
 SESSIONS: dict[str, tuple[tuple[str, ...], float, float]] = {
     "default": (DEFAULT_SESSION, 2.0, 1.5),
@@ -194,6 +223,11 @@ class PoseHold:
             raise OlearmError(f"hold '{self.pose}': times must be finite")
         if self.t_end <= self.t_start:
             raise OlearmError(f"hold '{self.pose}': t_end must be after t_start")
+        if self.goniometer_deg and not POSES[self.pose].on_body:
+            raise OlearmError(
+                f"hold '{self.pose}' at {self.t_start:g} s: the modules are off the body, "
+                "a goniometer reading means nothing"
+            )
         for j, a in self.goniometer_deg.items():
             if j not in JOINT_NAMES:
                 raise OlearmError(f"hold '{self.pose}': unknown joint '{j}'")
@@ -286,6 +320,13 @@ def _parse_row(row: list[str], source: str, line: int) -> PoseHold:
                 field="angle_deg",
             )
         gonio[joint] = angle
+        if not POSES[pose].on_body:
+            raise FormatError(
+                f"a {pose!r} hold has the modules off the body: no goniometer reading",
+                source=source,
+                line=line,
+                field="joint",
+            )
     return PoseHold(t0, t1, pose, gonio)
 
 

@@ -12,11 +12,13 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from olearm.arm_urdf import JOINT_NAMES, JOINTS
 from olearm.calibration_session import (
     DEFAULT_SESSION,
     POSES,
+    TABLE_MOVE_S,
     CalibrationSession,
     PoseHold,
     _suggest,
@@ -53,7 +55,9 @@ def simulate_session(
     each for ``hold_s``; the actual pose of each hold is the nominal one plus N(0, pose_sd_deg)
     per joint (clipped to the joint limits). Holds of an OLE gesture carry a goniometer reading
     of that joint: the actual angle plus N(0, goniometer_sd_deg); so does every hold for each
-    joint of ``read_joints``.
+    joint of ``read_joints``. :data:`~olearm.calibration_session.TABLE_POSE` holds put the
+    modules on a table (faces, then edges; see :func:`_table_orientations`), with
+    ``TABLE_MOVE_S`` to turn them and to strap them on after the last.
 
     Args:
         calibration_true: the subject's true calibration (as in its trials).
@@ -87,13 +91,21 @@ def simulate_session(
     hi = np.array([j.upper for j in JOINTS])
     times, via, holds = [], [], []
     t = 0.0
+    prev_off = False
     for name in poses:
         if name not in POSES:
             raise OlearmError(f"unknown pose '{name}'{_suggest(name)}")
         pose = POSES[name]
+        if holds:
+            t += TABLE_MOVE_S if prev_off or not pose.on_body else move_s
+        prev_off = not pose.on_body
         q = np.clip(pose.q + np.deg2rad(rng.normal(0.0, pose_sd_deg, len(JOINTS))), lo, hi)
         times += [t, t + hold_s]
         via += [q, q]
+        if not pose.on_body:
+            holds.append(PoseHold(t, t + hold_s, name))
+            t += hold_s
+            continue
         gonio = {}
         if pose.ole_joint is not None:
             actual = math.degrees(q[JOINT_NAMES.index(pose.ole_joint)])
@@ -103,9 +115,10 @@ def simulate_session(
                 actual = math.degrees(q[JOINT_NAMES.index(j)])
                 gonio[j] = actual + float(rng.normal(0.0, goniometer_sd_deg))
         holds.append(PoseHold(t, t + hold_s, name, gonio))
-        t += hold_s + move_s
+        t += hold_s
     tt, q, qd, qdd = min_jerk(times, np.array(via), rate_hz)
     traj = JointTrajectory(tt, q, qd, qdd, JOINT_NAMES, "calibration_session")
+    table = [h for h in holds if not POSES[h.pose].on_body]
     sim = simulate_trajectory(
         traj,
         calibration=calibration_true,
@@ -113,8 +126,48 @@ def simulate_session(
         seed=rng,
         device=device,
         trial="calibration_session",
+        R_world_sensor_off_body=_table_orientations(tt, table, rng) if table else None,
     )
     return sim.recording, holds, sim.truth
+
+
+def _table_orientations(
+    t: np.ndarray, table: Sequence[PoseHold], rng: np.random.Generator
+) -> np.ndarray:
+    """Module orientations (n, 3, 3, 3) through consecutive table holds, NaN off the table.
+
+    Hold i puts each module on face or edge i (cycling through the six faces, then six
+    edges), turned about the vertical at random and tilted by N(0, 2°) (table, placement);
+    between holds the modules turn along a minimum-jerk slerp.
+    """
+    faces = [(0, 0.0), (0, 180.0), (1, 90.0), (1, -90.0), (0, 90.0), (0, -90.0)]
+    edges = [(0, 45.0), (0, 135.0), (1, 45.0), (1, -135.0), (0, -45.0), (2, 45.0)]
+    keys = []
+    for i in range(len(table)):
+        axis, ang = (faces + edges)[i % 12]
+        base = Rotation.from_rotvec(np.eye(3)[axis] * math.radians(ang))
+        keys.append(
+            [
+                Rotation.from_euler("z", rng.uniform(0, 360), degrees=True)
+                * Rotation.from_rotvec(np.r_[rng.normal(0, math.radians(2.0), 2), 0.0])
+                * base
+                for _ in range(3)
+            ]
+        )
+    out = np.full((t.size, 3, 3, 3), np.nan)
+    for i, h in enumerate(table):
+        sel = (t >= h.t_start) & (t <= h.t_end)
+        for k in range(3):
+            out[sel, k] = keys[i][k].as_matrix()
+        if i + 1 < len(table):
+            nxt = table[i + 1]
+            mv = (t > h.t_end) & (t < nxt.t_start)
+            tau = (t[mv] - h.t_end) / (nxt.t_start - h.t_end)
+            s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+            for k in range(3):
+                rel = (keys[i][k].inv() * keys[i + 1][k]).as_rotvec()
+                out[mv, k] = (keys[i][k] * Rotation.from_rotvec(s[:, None] * rel)).as_matrix()
+    return out
 
 
 def fitted_calibration_for(

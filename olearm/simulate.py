@@ -194,6 +194,7 @@ def simulate_trajectory(
     a_world_sensor: Mapping[str, np.ndarray] | None = None,
     subject: str = "",
     trial: str = "",
+    R_world_sensor_off_body: np.ndarray | None = None,
 ) -> Simulation:
     """Synthesize a recording from a joint trajectory.
 
@@ -210,6 +211,9 @@ def simulate_trajectory(
             the model's if None. Both or neither.
         subject: subject label.
         trial: trial label.
+        R_world_sensor_off_body: (n, 3, 3, 3) module orientations, finite at the steps at
+            which the modules lie still off the body (a table test before strapping on; no
+            acceleration, no soft tissue; the mounting does not apply), NaN elsewhere.
 
     Returns:
         The recording and its truth.
@@ -246,6 +250,13 @@ def simulate_trajectory(
             kin_R[:, k] = R_seg @ R_seg_sensor
             kin_a[:, k] = a_real
 
+    off = np.zeros(n, bool)
+    if R_world_sensor_off_body is not None:
+        R_off = np.asarray(R_world_sensor_off_body, float)
+        if R_off.shape != (n, 3, 3, 3):
+            raise ShapeError("R_world_sensor_off_body", f"({n}, 3, 3, 3)", R_off.shape)
+        off = np.all(np.isfinite(R_off.reshape(n, -1)), axis=1)
+
     encoder = np.empty((n, 3))
     for k, j in enumerate(OLE_JOINTS):
         ole = calibration.ole[j]
@@ -263,6 +274,9 @@ def simulate_trajectory(
         wob_acc = np.gradient(np.gradient(disp, traj.t, axis=0), traj.t, axis=0)
         R_true = kin_R[:, k] @ cal.R_model_sensor @ Rotation.from_rotvec(wob_rot).as_matrix()
         f_world = kin_a[:, k] + wob_acc - GRAVITY_WORLD
+        if off.any():
+            R_true[off] = R_off[off, k]
+            f_world[off] = -GRAVITY_WORLD
         f_true = np.einsum("nji,nj->ni", R_true, f_world) / STANDARD_GRAVITY
         reading = cal.errors.apply(f_true) + rng.normal(0, err.accel_noise_sd_g, (n, 3))
         accel[:, k] = spec.g_to_counts(reading)

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from olearm import calibration_bench
-from olearm.calibration_session import POSES, SESSIONS, THOROUGH_SESSION
+from olearm.calibration_session import DEFAULT_SESSION, POSES, SESSIONS, THOROUGH_SESSION
 from olearm.cli import main
 from olearm.errors import OlearmError
 from olearm.simulate import sample_subject
@@ -20,7 +20,7 @@ def test_session_plans_use_library_poses() -> None:
     assert set(SESSIONS) == {"default", "thorough"}
     for poses, hold_s, move_s in SESSIONS.values():
         assert set(poses) <= set(POSES) and hold_s > 0 and move_s > 0
-    assert len(THOROUGH_SESSION) == 117
+    assert len(THOROUGH_SESSION) == 151 and len(DEFAULT_SESSION) == 64
 
 
 def test_scoring_of_a_perfect_fit_is_zero() -> None:
@@ -47,8 +47,8 @@ def test_effective_mounting_folds_in_the_rotation_of_the_cross_axis_matrix() -> 
 
 def test_run_scores_one_subject_against_its_truth() -> None:
     res = calibration_bench.run(subject_ids=[1], workers=1)["calibration"]
-    assert res["session"] == "default" and res["holds"] == 52 and res["subjects"] == 1
-    assert 170 < res["session_duration_s"] < 190
+    assert res["session"] == "default" and res["holds"] == 64 and res["subjects"] == 1
+    assert 240 < res["session_duration_s"] < 260
     for o in res["ole"].values():
         assert 0 < o["held_out_rms_deg_pooled"] < 1.5
     for a in res["accel"].values():
@@ -65,7 +65,7 @@ def test_cli_bench_calibration(tmp_path: Path, capsys: pytest.CaptureFixture[str
     out = tmp_path / "cal.json"
     assert main(["bench", "--calibration", "--subjects", "2", "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "session 'default': 52 holds" in text and "hand_sensor" in text
+    assert "session 'default': 64 holds" in text and "hand_sensor" in text
     d = json.loads(out.read_text())["calibration"]
     assert d["subjects"] == 2 and set(d["accel"]) == {
         "upper_arm_sensor",

@@ -18,6 +18,9 @@ from olearm.calibration_session import (
     DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
     POSES,
+    TABLE_HOLDS,
+    TABLE_MOVE_S,
+    TABLE_POSE,
     PoseHold,
     parse_poses,
     read_poses,
@@ -159,7 +162,7 @@ def test_poses_round_trip_is_exact(tmp_path: Path, steps: list) -> None:
     holds, t = [], 0.0
     for gap, dur, pose, gonio in steps:
         t0 = t + gap
-        holds.append(PoseHold(t0, t0 + dur, pose, gonio))
+        holds.append(PoseHold(t0, t0 + dur, pose, gonio if POSES[pose].on_body else {}))
         t = t0 + dur
     p = tmp_path / "poses.csv"
     write_poses(holds, p)
@@ -183,3 +186,36 @@ def test_simulated_session_holds_and_goniometer() -> None:
     assert rec.duration_s == pytest.approx(5.0, abs=0.01)
     with pytest.raises(OlearmError, match="did you mean"):
         simulate_session(true, poses=("palm_upp",))
+
+
+def test_table_holds_have_no_goniometer_reading_and_do_not_stand_for_body_poses() -> None:
+    assert not POSES[TABLE_POSE].on_body and all(
+        p.on_body for n, p in POSES.items() if n != TABLE_POSE
+    )
+    with pytest.raises(OlearmError, match="off the body"):
+        PoseHold(0.0, 1.0, TABLE_POSE, {"elbow_flexion": 10.0})
+    text = "t_start,t_end,pose,joint,angle_deg\n0,1,table,,\n2,3,table,elbow_flexion,5\n"
+    with pytest.raises(FormatError, match="off the body") as exc:
+        parse_poses(text, "p.csv")
+    assert exc.value.line == 3
+    assert [h.pose for h in parse_poses(text.rsplit("2,3", 1)[0])] == [TABLE_POSE]
+
+
+def test_simulated_table_holds_read_one_g_in_every_direction() -> None:
+    """Off the body the modules read gravity alone (no motion, no soft tissue), and over the
+    twelve holds of a plan every sensor axis points both up and down."""
+    true, _ = sample_subject(np.random.default_rng(3))
+    poses = (TABLE_POSE,) * TABLE_HOLDS + ("arm_hanging",)
+    rec, holds, _ = simulate_session(true, poses=poses, hold_s=1.0, move_s=1.0, seed=4)
+    assert holds[1].t_start == pytest.approx(1.0 + TABLE_MOVE_S)
+    al = rec.aligned()
+    spec = rec.meta.device.accel
+    for k, f in enumerate(true.accel):
+        e = true.accel[f].errors
+        means = []
+        for h in holds[:-1]:
+            sel = (al.t > h.t_start + 0.1) & (al.t < h.t_end - 0.1) & al.present[:, k]
+            means.append(e.correct(spec.counts_to_g(al.accel[sel, k]).mean(axis=0)))
+        means = np.array(means)
+        np.testing.assert_allclose(np.linalg.norm(means, axis=1), 1.0, atol=0.003)
+        assert np.all(means.max(axis=0) > 0.9) and np.all(means.min(axis=0) < -0.9), f
