@@ -89,7 +89,9 @@ def simulate_session(
             raise UnknownNameError("joint", j, list(JOINT_NAMES))
     lo = np.array([j.lower for j in JOINTS])
     hi = np.array([j.upper for j in JOINTS])
-    times, via, holds = [], [], []
+    times: list[float] = []
+    via: list[np.ndarray] = []
+    holds: list[PoseHold] = []
     t = 0.0
     prev_off = False
     for name in poses:
