@@ -11,6 +11,7 @@ from scipy.stats import chi2
 
 from olearm import OlearmError, UnknownNameError
 from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
+from olearm.estimation.filter_model import FilterModel
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.measurement import SensorModel
 from olearm.model import ArmModel
@@ -102,6 +103,28 @@ def test_gated_update_equals_filterpy_update() -> None:
     np.testing.assert_allclose(ours.P, ref.P, atol=1e-10)
     y = z - (H @ x)[:, 0]
     assert res.nis == pytest.approx(float(y @ np.linalg.solve(H @ P @ H.T + np.diag(R), y)))
+
+
+def test_sparse_predict_equals_filterpy_predict() -> None:
+    rng = np.random.default_rng(23)
+    arm = ArmModel.default()
+    for cfg in (EkfConfig(), EkfConfig(process="white_jerk", sta_sd_deg=0.0)):
+        fm = FilterModel(arm, cfg, 0.01)
+        A = rng.normal(size=(fm.nx, fm.nx))
+        ref, ours = ExtendedKalmanFilter(fm.nx, 3), GatedEKF(fm.nx, 3)
+        x = rng.normal(size=(fm.nx, 1))
+        for kf in (ref, ours):
+            kf.x, kf.P, kf.F, kf.Q = x.copy(), A @ A.T + np.eye(fm.nx), fm.F, fm.Q
+        for _ in range(3):  # the pattern is cached: repeated steps stay equal
+            ref.predict()
+            ours.predict_sparse()
+            np.testing.assert_allclose(ours.x, ref.x, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(ours.P, ref.P, rtol=1e-12, atol=1e-10)
+            np.testing.assert_array_equal(ours.P, ours.P.T)
+        ours.F = ref.F = np.eye(fm.nx)  # a new F is read again
+        ref.predict()
+        ours.predict_sparse()
+        np.testing.assert_allclose(ours.P, ref.P, rtol=1e-12, atol=1e-10)
 
 
 def test_ekf_tracks_ideal_protocol_closely() -> None:

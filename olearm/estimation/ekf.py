@@ -156,7 +156,8 @@ class EkfTracker:
         arm: the default human arm model.
         cfg: tuning.
         dt: polling period [s].
-        naive: finite-difference Jacobians and filterpy's stock update (reference).
+        naive: finite-difference Jacobians and filterpy's stock predict and update
+            (reference).
     """
 
     def __init__(
@@ -185,13 +186,16 @@ class EkfTracker:
     def warm_up(self) -> None:
         """Load the compiled kernels now (the first call otherwise costs ~0.2 s: a live
         tracker must not spend that on its first cycle). Leaves the filter untouched."""
-        from olearm.estimation.kernels import joseph_update
+        from olearm.estimation.kernels import sparse_predict, symmetric_update
 
         nq = self.arm.nq
         x = np.concatenate([self.fm.prior_mean, np.zeros(self.fm.nx - nq)])
         hx, H = np.empty_like(self._hx), self.fm.H0.copy()
         self.fm.measure(x, hx, H)
-        joseph_update(np.diag(self.fm.P0_diag), np.ascontiguousarray(H), self.fm.R, hx * 0)
+        P0 = np.diag(self.fm.P0_diag)
+        symmetric_update(P0, np.ascontiguousarray(H), self.fm.R, hx * 0)
+        ptr = np.arange(x.size + 1, dtype=np.int64)
+        sparse_predict(ptr, ptr[:-1], np.ones(x.size), x, P0, P0)
 
     @property
     def x(self) -> np.ndarray:
@@ -218,7 +222,10 @@ class EkfTracker:
 
     def predict(self) -> None:
         """Propagate the state one polling period."""
-        self.kf.predict()
+        if self.naive:
+            self.kf.predict()
+        else:
+            self.kf.predict_sparse()
 
     def update(self, ole: np.ndarray, f9: np.ndarray, mask: np.ndarray) -> StepResult:
         """Update with one cycle's measurements.
@@ -315,7 +322,7 @@ def run_ekf(
         cfg: tuning.
         keep_covariances: keep priors and covariances (needed by the RTS smoother).
         naive: finite-difference Jacobians, a separate h(x) pass and filterpy's stock
-            update (the reference implementation the fast path is timed against).
+            predict and update (the reference implementation the fast path is timed against).
         progress: show a tqdm progress bar.
         on_step: called after each step with (index, posterior state).
 

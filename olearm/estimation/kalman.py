@@ -14,7 +14,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.linalg import expm
 
-from olearm.estimation.kernels import joseph_update
+from olearm.estimation.kernels import sparse_predict, symmetric_update
 
 __all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate", "singer"]
 
@@ -141,6 +141,23 @@ class GatedEKF(ExtendedKalmanFilter):
 
     x: np.ndarray
     P: np.ndarray
+    _csr: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def predict_sparse(self) -> None:
+        """filterpy's ``predict()`` (no control input) with F taken as sparse: the same
+        x⁻ = F x and P⁻ = F P Fᵀ + Q (tested equal to it) in O(nnz·n). F's pattern is read on
+        the first call and again whenever ``self.F`` is replaced."""
+        F = self.F
+        if self._csr is None or self._csr[0] is not F:
+            nz = F != 0
+            ptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
+            cols = np.nonzero(nz)[1].astype(np.int64)
+            self._csr = (F, ptr, cols, np.ascontiguousarray(F[nz], dtype=float))
+        _, ptr, cols, vals = self._csr
+        xn, Pn = sparse_predict(ptr, cols, vals, self.x[:, 0], self.P, self.Q)
+        self.x = xn[:, None]
+        self.P = Pn
+        self.x_prior, self.P_prior = self.x, self.P
 
     def update_gated(
         self,
@@ -181,7 +198,7 @@ class GatedEKF(ExtendedKalmanFilter):
         P: np.ndarray = self.P
         x: np.ndarray = self.x
         y = z - hx
-        dx, P_new, total, S, K = joseph_update(P, np.ascontiguousarray(H), R_diag, y)
+        dx, P_new, total, S, K = symmetric_update(P, np.ascontiguousarray(H), R_diag, y)
         if thr_min is None:
             thr_min = min(
                 float(scalar_thr.min()) if scalar_thr.size else np.inf,
@@ -199,7 +216,7 @@ class GatedEKF(ExtendedKalmanFilter):
                 return GateResult(used, tuple(rejected), 0.0, 0, y)
             Hu = np.ascontiguousarray(H[used])
             yu = y[used]
-            dx, P_new, total, S, K = joseph_update(P, Hu, R_diag[used], yu)
+            dx, P_new, total, S, K = symmetric_update(P, Hu, R_diag[used], yu)
         else:
             used = np.arange(z.size)
             yu = y

@@ -2,7 +2,9 @@
 
 The arithmetic of :meth:`olearm.estimation.measurement.SensorModel.measure_into` on the
 Pinocchio outputs: ~40 small matrix products per step, which cost more in Python call
-overhead than in arithmetic. Tested against the NumPy formulation and finite differences.
+overhead than in arithmetic; tested against the NumPy formulation and finite differences.
+And the filter's own algebra: the update in symmetric form and the prediction with a
+sparse F, both tested equal to filterpy's.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["accel_measurement_kernel", "joseph_update"]
+__all__ = ["accel_measurement_kernel", "sparse_predict", "symmetric_update"]
 
 
 @njit(cache=True)
@@ -99,13 +101,16 @@ def accel_measurement_kernel(
 
 
 @njit(cache=True)
-def joseph_update(
+def symmetric_update(
     P: np.ndarray, H: np.ndarray, R_diag: np.ndarray, y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
-    """Kalman update with diagonal R, Joseph form.
+    """Kalman update with diagonal R in the symmetric form P - (HP)ᵀ S⁻¹ (HP).
+
+    Algebraically equal to the Joseph form for the optimal gain, at a quarter of its
+    arithmetic (no n x n x n products); the result is symmetrised.
 
     Args:
-        P: prior covariance (n, n).
+        P: prior covariance (n, n), symmetric.
         H: measurement Jacobian (m, n).
         R_diag: measurement variances (m,).
         y: innovation (m,).
@@ -115,22 +120,66 @@ def joseph_update(
     """
     n = P.shape[0]
     m = H.shape[0]
-    PHT = P @ H.T
-    S = H @ PHT
+    HP = H @ P
+    S = HP @ H.T
     for i in range(m):
         S[i, i] += R_diag[i]
     rhs = np.empty((m, n + 1))
-    rhs[:, :n] = PHT.T
+    rhs[:, :n] = HP
     rhs[:, n] = y
     sol = np.linalg.solve(S, rhs)
-    K = np.ascontiguousarray(sol[:, :n].T)
+    Kt = np.ascontiguousarray(sol[:, :n])
     nis = 0.0
     for i in range(m):
         nis += y[i] * sol[i, n]
-    dx = K @ y
-    I_KH = -K @ H
+    dx = Kt.T @ y
+    D = HP.T @ Kt
+    P_new = np.empty((n, n))
     for i in range(n):
-        I_KH[i, i] += 1.0
-    KR = K * R_diag
-    P_new = I_KH @ P @ I_KH.T + KR @ K.T
-    return dx, P_new, nis, S, K
+        for j in range(i, n):
+            v = P[i, j] - 0.5 * (D[i, j] + D[j, i])
+            P_new[i, j] = v
+            P_new[j, i] = v
+    return dx, P_new, nis, S, np.ascontiguousarray(Kt.T)
+
+
+@njit(cache=True)
+def sparse_predict(
+    ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, x: np.ndarray, P: np.ndarray,
+    Q: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """x⁻ = F x and P⁻ = F P Fᵀ + Q with F in compressed-row form.
+
+    The arm's F has about 2 nonzeros per row (joint-wise kinematic blocks, diagonal
+    Gauss-Markov states), so this costs O(nnz·n), not O(n³).
+
+    Args:
+        ptr: row pointers (n + 1,).
+        cols: column of each nonzero (nnz,).
+        vals: value of each nonzero (nnz,).
+        x: state (n,).
+        P: covariance (n, n).
+        Q: process noise (n, n).
+
+    Returns:
+        (F x, F P Fᵀ + Q).
+    """
+    n = P.shape[0]
+    xn = np.zeros(n)
+    FP = np.zeros((n, n))
+    for i in range(n):
+        for t in range(ptr[i], ptr[i + 1]):
+            c, f = cols[t], vals[t]
+            xn[i] += f * x[c]
+            for j in range(n):
+                FP[i, j] += f * P[c, j]
+    Pn = Q.copy()
+    for j in range(n):
+        for t in range(ptr[j], ptr[j + 1]):
+            c, f = cols[t], vals[t]
+            for i in range(j, n):
+                Pn[i, j] += FP[i, c] * f
+    for i in range(n):
+        for j in range(i + 1, n):
+            Pn[i, j] = Pn[j, i]
+    return xn, Pn
