@@ -244,9 +244,8 @@ def test_hanging_arm_bounded_with_growing_uncertainty() -> None:
         arm.joint_index(j) for j in ("shoulder_rotation", "forearm_pronation", "shoulder_elevation")
     )
     assert np.all(est.q >= arm.lower - 1e-12) and np.all(est.q <= arm.upper + 1e-12)
-    for j in (r, p):
-        assert est.q_sd[-1, j] > 2 * est.q_sd[10, j]
-        assert np.rad2deg(est.q_sd[-1, j]) > 10.0
+    for j in (r, p):  # blind from the first sample on (the start's fit says so), never sure
+        assert np.rad2deg(est.q_sd[:, j]).min() > 20.0, j
     assert np.rad2deg(est.q_sd[-1, el]) < 3.0
     assert np.all(np.isfinite(est.q_sd))
 

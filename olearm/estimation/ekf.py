@@ -57,33 +57,57 @@ class FilterRun:
     info: dict[str, float] = field(default_factory=dict)
 
 
-def _initial_q(fm: FilterModel, z_ole: np.ndarray, f: np.ndarray, arm: ArmModel) -> np.ndarray:
-    """Static Gauss-Newton fit of q to the first sample (v = a = 0)."""
+def _initial_q(
+    fm: FilterModel, z_ole: np.ndarray, f: np.ndarray, arm: ArmModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """Static Gauss-Newton fit of q to the first sample (v = a = 0), and its covariance.
+
+    The fit carries the filter's own neutral-pose prior, so a joint that gravity cannot
+    see in the first sample (shoulder rotation with the arm hanging, where it turns every
+    module about the vertical) stays at the prior with the prior's uncertainty instead of
+    wherever the iterations left it. Two starts (shoulder elevation 20° and 90°); the one
+    of lower cost wins.
+    """
     nq = arm.nq
-    q = fm.prior_mean.copy()
     ole_ok = np.isfinite(z_ole)
-    q[fm.ole_idx[ole_ok]] = z_ole[ole_ok]
-    q[arm.joint_index("shoulder_elevation")] = np.deg2rad(20.0)
-    q = arm.clip(q)
-    zeros = np.zeros(nq)
     acc_ok = np.repeat(np.all(np.isfinite(f), axis=1), 3)
     fz = f.ravel()
     eye = np.eye(nq)
-    for _ in range(30):
-        h, H = fm.sm.specific_force_jacobian(q, zeros, zeros)
-        A = np.vstack([H[acc_ok, :nq] / 0.3, eye[fm.ole_idx[ole_ok]] / 0.01, eye / 3.0])
-        b = np.concatenate(
-            [
-                (fz - h)[acc_ok] / 0.3,
-                (z_ole[ole_ok] - q[fm.ole_idx[ole_ok]]) / 0.01,
-                (fm.prior_mean - q) / 3.0,
-            ]
-        )
-        dq = np.linalg.lstsq(A, b, rcond=None)[0]
-        q = arm.clip(q + np.clip(dq, -0.5, 0.5))
-        if np.max(np.abs(dq)) < 1e-7:
-            break
-    return q
+    w_acc = 1.0 / np.sqrt(fm.R[3:12][acc_ok])
+    w_ole = 1.0 / np.sqrt(fm.R[:3][ole_ok])
+    w_pri = 1.0 / fm.prior_sd
+    zeros = np.zeros(nq)
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for elev_deg in (20.0, 90.0):
+        q = fm.prior_mean.copy()
+        q[fm.ole_idx[ole_ok]] = z_ole[ole_ok]
+        q[arm.joint_index("shoulder_elevation")] = np.deg2rad(elev_deg)
+        q = arm.clip(q)
+        for _ in range(30):
+            h, H = fm.sm.specific_force_jacobian(q, zeros, zeros)
+            A = np.vstack(
+                [
+                    H[acc_ok, :nq] * w_acc[:, None],
+                    eye[fm.ole_idx[ole_ok]] * w_ole[:, None],
+                    eye * w_pri[:, None],
+                ]
+            )
+            b = np.concatenate(
+                [
+                    (fz - h)[acc_ok] * w_acc,
+                    (z_ole[ole_ok] - q[fm.ole_idx[ole_ok]]) * w_ole,
+                    (fm.prior_mean - q) * w_pri,
+                ]
+            )
+            dq = np.linalg.lstsq(A, b, rcond=None)[0]
+            q = arm.clip(q + np.clip(dq, -0.5, 0.5))
+            if np.max(np.abs(dq)) < 1e-7:
+                break
+        cost = float(b @ b)
+        if best is None or cost < best[0]:
+            best = (cost, q, np.linalg.inv(A.T @ A))
+    assert best is not None
+    return best[1], best[2]
 
 
 def _naive_update(
@@ -214,9 +238,12 @@ class EkfTracker:
             ole: OLE angles [rad] (3,), NaN where absent.
             f: specific forces [m/s²] (3, 3), NaN where absent.
         """
-        q0 = _initial_q(self.fm, np.asarray(ole, float), np.asarray(f, float), self.arm)
-        self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - self.arm.nq)])[:, None]
-        self.kf.P = np.diag(self.fm.P0_diag)
+        nq = self.arm.nq
+        q0, P_q = _initial_q(self.fm, np.asarray(ole, float), np.asarray(f, float), self.arm)
+        self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - nq)])[:, None]
+        P0 = np.diag(self.fm.P0_diag)
+        P0[:nq, :nq] += P_q  # init_sd_q on top of what the first sample leaves open
+        self.kf.P = P0
         self.started = True
         self.steps = 0
 

@@ -126,6 +126,7 @@ class FilterModel:
         self.H0[12 + np.arange(nq), np.arange(nq)] = 1.0
         half = (arm.upper - arm.lower) / 2
         self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
+        self.prior_sd = cfg.prior_sd_frac * half
         if not (np.isfinite(cfg.fixed_lag_s) and cfg.fixed_lag_s >= 0):
             raise OlearmError(f"fixed_lag_s must be >= 0 s, got {cfg.fixed_lag_s}")
         if cfg.prior_every < 1:
