@@ -25,20 +25,25 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from datetime import datetime, timezone
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.spatial.transform import Rotation
 
 import olearm
 from olearm.anthropometry import SegmentLengths
 from olearm.arm_urdf import JOINT_NAMES, OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration import AccelCalibration, SubjectCalibration
-from olearm.calibration_accel import ChainFit, _rms, fit_chain
-from olearm.calibration_io import AccelFitReport, CalibrationReport, HoldReport, OleFitReport
+from olearm.calibration_accel import ChainFit, fit_chain
+from olearm.calibration_io import AccelFitReport, CalibrationReport, OleFitReport
 from olearm.calibration_ole import OLE_FITS, fit_ole_curve
+from olearm.calibration_quality import (
+    HoldData,
+    QualityLimits,
+    accel_report,
+    hold_report,
+    ole_report,
+)
 from olearm.calibration_session import POSES, CalibrationSession, PoseHold
 from olearm.errors import CalibrationError, OlearmError
 from olearm.model import ArmModel
@@ -82,53 +87,6 @@ every hold near the same angle: trusting it as independent would let it set the 
 about the flexion axes, which the goniometer holds (independent errors) should set."""
 
 
-@dataclass(frozen=True)
-class QualityLimits:
-    """Limits beyond which a report item is flagged (not ok).
-
-    Attributes:
-        ole_rms_deg: RMS OLE residual at the holds [deg].
-        ole_hold_deg: OLE residual at any one hold [deg].
-        accel_norm_rms_mg: RMS of |f| - 1 g over the holds [mg].
-        accel_dir_rms_deg: RMS gravity-direction residual at the reference poses [deg].
-        hold_dir_deg: gravity-direction residual at any one hold and module [deg].
-        hold_adjust_deg: joint change from the reference pose at any one hold [deg].
-        bias_sd_mg: predicted SD of a fitted bias [mg].
-        mounting_sd_deg: predicted SD of the mounting rotation about any axis [deg].
-        still_accel_sd_mg: SD of an accelerometer axis within a hold on the body [mg].
-        still_table_sd_mg: the same in a table hold (nothing but sensor noise) [mg].
-        still_ole_sd_deg: SD of an OLE angle within a hold [deg].
-        table_norm_mg: |f| - 1 g of a module in a table hold [mg].
-    """
-
-    ole_rms_deg: float = 2.0
-    ole_hold_deg: float = 4.0
-    accel_norm_rms_mg: float = 10.0
-    accel_dir_rms_deg: float = 8.0
-    hold_dir_deg: float = 20.0
-    hold_adjust_deg: float = 15.0
-    bias_sd_mg: float = 5.0
-    mounting_sd_deg: float = 1.5
-    still_accel_sd_mg: float = 60.0
-    still_ole_sd_deg: float = 2.0
-    still_table_sd_mg: float = 15.0
-    table_norm_mg: float = 20.0
-
-
-@dataclass(frozen=True)
-class _HoldData:
-    hold: PoseHold
-    n: np.ndarray
-    count_mean: np.ndarray
-    count_sd: np.ndarray
-    accel_mean_g: np.ndarray
-    accel_sd_g: np.ndarray
-
-
-def _where(i: int, h: PoseHold) -> str:
-    return f"hold {i + 1} ({h.pose}, {h.t_start:g}-{h.t_end:g} s)"
-
-
 def segment_lengths(
     height_m: float | None = None,
     upper_arm_m: float | None = None,
@@ -163,7 +121,7 @@ def segment_lengths(
     return lengths, how
 
 
-def _hold_data(session: CalibrationSession, trim_s: float) -> list[_HoldData]:
+def _hold_data(session: CalibrationSession, trim_s: float) -> list[HoldData]:
     rec = session.recording
     al = rec.aligned()
     spec = rec.meta.device.accel
@@ -185,7 +143,7 @@ def _hold_data(session: CalibrationSession, trim_s: float) -> list[_HoldData]:
                 )
             cm[k], cs[k] = al.encoder[ok, k].mean(), al.encoder[ok, k].std()
             am[k], asd[k] = spec.counts_to_g(acc).mean(axis=0), spec.counts_to_g(acc).std(axis=0)
-        out.append(_HoldData(h, n, cm, cs, am, asd))
+        out.append(HoldData(h, n, cm, cs, am, asd))
     return out
 
 
@@ -197,7 +155,7 @@ def _check_required(holds: tuple[PoseHold, ...]) -> None:
         raise CalibrationError(f"session lacks required pose(s): {detail}")
 
 
-def _ole_rows(joint: str, data: list[_HoldData]) -> list[tuple[int, float, float, bool]]:
+def _ole_rows(joint: str, data: list[HoldData]) -> list[tuple[int, float, float, bool]]:
     jq, k = JOINT_NAMES.index(joint), OLE_JOINTS.index(joint)
     rows = []
     for i, d in enumerate(data):
@@ -209,7 +167,7 @@ def _ole_rows(joint: str, data: list[_HoldData]) -> list[tuple[int, float, float
 
 
 def _fit_ole(
-    joint: str, data: list[_HoldData], mm_per_count: float, method: str, degree: int
+    joint: str, data: list[HoldData], mm_per_count: float, method: str, degree: int
 ) -> tuple[OleSensor, np.ndarray, list[int], str]:
     rows = _ole_rows(joint, data)
     a_deg = np.array([r[1] for r in rows])
@@ -224,7 +182,7 @@ def _fit_ole(
 
 
 def _reference(
-    data: list[_HoldData], ole: dict[str, OleSensor], pose_sd_deg: float
+    data: list[HoldData], ole: dict[str, OleSensor], pose_sd_deg: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Reference joint vectors [rad] and prior SDs: goniometer, else fitted OLE, else nominal."""
     q = np.array([d.hold.q_reference for d in data])
@@ -241,104 +199,6 @@ def _reference(
                 q[i, c] = float(ole[j].counts_to_angle(d.count_mean[k], warn=False))
                 sd[i, c] = math.radians(OLE_HOLD_SD_DEG)
     return q, sd
-
-
-def _ole_report(
-    joint: str,
-    sensor: OleSensor,
-    resid: np.ndarray,
-    idx: list[int],
-    holds: tuple[PoseHold, ...],
-    note: str,
-    lim: QualityLimits,
-) -> OleFitReport:
-    rms, worst = _rms(resid), float(np.max(np.abs(resid)))
-    warn = [note] if note else []
-    if rms > lim.ole_rms_deg:
-        warn.append(f"RMS residual {rms:.2f}° > {lim.ole_rms_deg:g}°")
-    for i, e in zip(idx, resid, strict=True):
-        if abs(e) > lim.ole_hold_deg:
-            warn.append(f"{_where(i, holds[i])}: residual {e:+.1f}°: wrong pose or reading?")
-    a = sensor.table.alpha_c if sensor.table is not None else np.zeros(2)
-    rng = (math.degrees(a[0]), math.degrees(a[-1]))
-    ok = rms <= lim.ole_rms_deg and worst <= lim.ole_hold_deg
-    return OleFitReport(
-        joint, len(idx), rng, sensor.radius_m, sensor.zero_count, tuple(resid.tolist()), rms,
-        worst, ok, tuple(warn),
-    )  # fmt: skip
-
-
-def _t3(x: np.ndarray) -> tuple[float, float, float]:
-    return (float(x[0]), float(x[1]), float(x[2]))
-
-
-def _accel_report(
-    frame: str,
-    cal: AccelCalibration,
-    norm_mg: np.ndarray,
-    dir_deg: np.ndarray,
-    bias_sd_mg: np.ndarray,
-    mount_sd_deg: np.ndarray,
-    lim: QualityLimits,
-) -> AccelFitReport:
-    rn, rd = _rms(norm_mg), _rms(dir_deg)
-    checks = [
-        (rn > lim.accel_norm_rms_mg, f"RMS |f|-1g {rn:.1f} mg > {lim.accel_norm_rms_mg:g} mg"),
-        (rd > lim.accel_dir_rms_deg, f"RMS direction {rd:.1f}° > {lim.accel_dir_rms_deg:g}°"),
-        (
-            np.max(bias_sd_mg) > lim.bias_sd_mg,
-            f"bias poorly determined (SD up to {np.max(bias_sd_mg):.1f} mg)",
-        ),
-        (
-            np.max(mount_sd_deg) > lim.mounting_sd_deg,
-            f"mounting poorly determined (SD up to {np.max(mount_sd_deg):.2f}°)",
-        ),
-    ]
-    warn = [msg for bad, msg in checks if bad]
-    rot = Rotation.from_matrix(cal.R_model_sensor).as_rotvec(degrees=True)
-    return AccelFitReport(
-        frame, int(norm_mg.size), _t3(cal.errors.bias_g), _t3(cal.errors.scale), _t3(rot), rn,
-        rd, float(np.max(dir_deg)), _t3(bias_sd_mg), _t3(mount_sd_deg), not warn, tuple(warn),
-    )  # fmt: skip
-
-
-def _hold_report(
-    i: int, d: _HoldData, dir_deg: np.ndarray, adjust_deg: float, norm_mg: np.ndarray,
-    ole: dict[str, OleSensor], lim: QualityLimits,
-) -> HoldReport:  # fmt: skip
-    acc = np.max(d.accel_sd_g, axis=1) * 1e3
-    per_count = np.array([ole[j].mm_per_count * 1e-3 / ole[j].radius_m for j in OLE_JOINTS])
-    ole_sd = np.rad2deg(d.count_sd * per_count)
-    where = _where(i, d.hold)
-    on_body = POSES[d.hold.pose].on_body
-    still = lim.still_accel_sd_mg if on_body else lim.still_table_sd_mg
-    warn = [
-        f"{where}: {f} moved (SD {acc[k]:.0f} mg)"
-        for k, f in enumerate(SENSOR_FRAMES)
-        if acc[k] > still
-    ]
-    warn += [
-        f"{where}: {j} moved (SD {ole_sd[k]:.1f}°)"
-        for k, j in enumerate(OLE_JOINTS)
-        if ole_sd[k] > lim.still_ole_sd_deg
-    ]
-    warn += [
-        f"{where}: {f} gravity {dir_deg[k]:.0f}° off the pose's: wrong pose?"
-        for k, f in enumerate(SENSOR_FRAMES)
-        if dir_deg[k] > lim.hold_dir_deg
-    ]
-    if not on_body:
-        warn += [
-            f"{where}: {f} reads |f| - 1 g = {norm_mg[k]:+.0f} mg: not lying still?"
-            for k, f in enumerate(SENSOR_FRAMES)
-            if abs(norm_mg[k]) > lim.table_norm_mg
-        ]
-    if adjust_deg > lim.hold_adjust_deg:
-        warn.append(f"{where}: fits only {adjust_deg:.0f}° away from the pose: wrong pose?")
-    return HoldReport(
-        i + 1, d.hold.pose, d.hold.t_start, d.hold.t_end, int(d.n.min()), _t3(acc),
-        _t3(ole_sd), _t3(dir_deg), adjust_deg, not warn, tuple(warn),
-    )  # fmt: skip
 
 
 CARRY_SEARCH_DEG = (-10.0, 30.0)
@@ -432,7 +292,7 @@ def calibrate(
     for j in OLE_JOINTS:
         mmpc = rec.meta.device.ole_mm_per_count
         ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
-        ole_rep[j] = _ole_report(j, ole[j], resid, idx, session.holds, note, lim)
+        ole_rep[j] = ole_report(j, ole[j], resid, idx, session.holds, note, lim)
     on_body = np.array([POSES[d.hold.pose].on_body for d in data])
     body_data = [d for d, b in zip(data, on_body, strict=True) if b]
     q_ref, q_sd = _reference(body_data, ole, pose_sd_deg)
@@ -464,7 +324,7 @@ def calibrate(
         accel[f] = AccelCalibration(
             AccelErrors(b, np.diag(K).copy(), K / np.diag(K)[:, None]), R[k]
         )
-        accel_rep[f] = _accel_report(
+        accel_rep[f] = accel_report(
             f,
             accel[f],
             norm_mg[:, k],
@@ -474,7 +334,7 @@ def calibrate(
             lim,
         )
     holds = tuple(
-        _hold_report(i, d, dir_deg[i], float(adjust[i]), norm_mg[i], ole, lim)
+        hold_report(i, d, dir_deg[i], float(adjust[i]), norm_mg[i], ole, lim)
         for i, d in enumerate(data)
     )
     prov = {
