@@ -65,8 +65,8 @@ def _initial_q(
     The fit carries the filter's own neutral-pose prior, so a joint that gravity cannot
     see in the first sample (shoulder rotation with the arm hanging, where it turns every
     module about the vertical) stays at the prior with the prior's uncertainty instead of
-    wherever the iterations left it. Two starts (shoulder elevation 20° and 90°); the one
-    of lower cost wins.
+    wherever the iterations left it. Starts from shoulder elevation 20°, and again from 90°
+    unless the first fit is already as good as the noise allows; the lower cost wins.
     """
     nq = arm.nq
     ole_ok = np.isfinite(z_ole)
@@ -100,12 +100,16 @@ def _initial_q(
                 ]
             )
             dq = np.linalg.lstsq(A, b, rcond=None)[0]
-            q = arm.clip(q + np.clip(dq, -0.5, 0.5))
-            if np.max(np.abs(dq)) < 1e-7:
+            q_new = arm.clip(q + np.clip(dq, -0.5, 0.5))
+            step = float(np.max(np.abs(q_new - q)))  # a joint held at its limit stops here
+            q = q_new
+            if step < 1e-7:
                 break
         cost = float(b @ b)
         if best is None or cost < best[0]:
             best = (cost, q, np.linalg.inv(A.T @ A))
+        if cost < b.size + 3.0 * np.sqrt(2.0 * b.size):  # a fit as good as the noise: done
+            break
     assert best is not None
     return best[1], best[2]
 
