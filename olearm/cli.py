@@ -293,6 +293,7 @@ def _cmd_live(args: argparse.Namespace) -> int:
             angles_path=angles,
             on_estimate=viewer_callback,
             sim_counts=counts,
+            lag_s=args.lag_s,
         )
     finally:
         if viewer is not None:
@@ -388,6 +389,12 @@ def _parser() -> argparse.ArgumentParser:
     lv.add_argument("-o", "--output", help="recording CSV to write (angles go to .angles.csv)")
     lv.add_argument("--view", action="store_true", help="show the arm in meshcat while it moves")
     lv.add_argument("--seed", type=int, default=2009)
+    lv.add_argument(
+        "--lag-s",
+        type=float,
+        default=0.0,
+        help="show each cycle this much later, fixed-lag smoothed (e.g. 0.1) [s]",
+    )
     lv.set_defaults(func=_cmd_live)
     sub.add_parser("stats", help="the paper's statistics on a study folder", add_help=False)
     sub.add_parser("calibrate", help="fit a subject calibration from a session", add_help=False)

@@ -4,14 +4,16 @@ Replies arrive one node at a time. :class:`LiveTracker` bins them into polling c
 (by the request's sequence number from the wire, or else by the host time nearest
 ``t0 + k / rate``); a cycle is processed as soon as every node still alive has answered
 in it (a node that has already answered a later cycle skipped this one), or when
-replies ``max_wait_cycles`` newer show that the missing ones are not coming. Empty
-cycles are predicted through.
+replies ``max_wait_cycles`` newer show that the missing ones are not coming. A cycle
+nobody answered is predicted through and updated without sensor rows, exactly as the
+offline filter does with a step without data.
 """
 
 from __future__ import annotations
 
 import io
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,10 +25,15 @@ from olearm.calibration import SubjectCalibration
 from olearm.errors import OlearmError
 from olearm.estimation.ekf import EkfTracker
 from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.smoother import FixedLagWindow
 from olearm.model import ArmModel
 from olearm.recording import LOCATIONS, DeviceConstants
 
 __all__ = ["AnglesWriter", "LiveEstimate", "LiveTracker"]
+
+_NO_OLE = np.full(3, np.nan)
+_NO_F9 = np.full(9, np.nan)
+_NO_MASK = np.zeros(6, bool)
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,9 @@ class LiveTracker:
             newer have arrived (complete cycles go at once).
         dead_after_cycles: a node silent for this many cycles is not waited for (its
             absence then costs no latency).
+        lag_s: show each cycle this much later [s], fixed-lag smoothed over the cycles that
+            came meanwhile (:class:`~olearm.estimation.smoother.FixedLagWindow`; the
+            bench's ``fixed_lag`` method); 0: the filter's estimate at once.
     """
 
     def __init__(
@@ -76,14 +86,23 @@ class LiveTracker:
         clock: Callable[[], float] | None = None,
         max_wait_cycles: int = 50,
         dead_after_cycles: int = 10,
+        lag_s: float = 0.0,
     ) -> None:
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise OlearmError(f"rate_hz must be > 0, got {rate_hz}")
+        if not (np.isfinite(lag_s) and lag_s >= 0):
+            raise OlearmError(f"lag_s must be >= 0 s, got {lag_s}")
         self.cal = calibration
         self.arm = arm or ArmModel.default(calibration.side, lengths=calibration.lengths)
         self.dt = 1.0 / rate_hz
         self.tracker = EkfTracker(self.arm, config, self.dt)
         self.tracker.warm_up()
+        self.lag_steps = round(lag_s * rate_hz)
+        self._window: FixedLagWindow[tuple[int, int, float]] | None = None
+        if self.lag_steps:
+            self._window = FixedLagWindow(
+                self.tracker.fm.F, self.lag_steps, self.arm.lower, self.arm.upper
+            )
         self.device = device or DeviceConstants()
         self.clock = clock
         self.max_wait_cycles = int(max_wait_cycles)
@@ -147,16 +166,32 @@ class LiveTracker:
                 and self._cycle - last <= self.dead_after_cycles
             ]
             if not waiting or self._cycle - first >= self.max_wait_cycles:
-                out.append(self._finish(first))
+                out.extend(self._finish(first))
             else:
                 break
         return out
 
     def flush(self) -> list[LiveEstimate]:
-        """Process the cycles still waiting for replies."""
-        return [self._finish(k) for k in sorted(self._pending)]
+        """Process the cycles still waiting for replies (and, with a lag, show the cycles
+        still in the window, smoothed with what came after them)."""
+        out = [e for k in sorted(self._pending) for e in self._finish(k)]
+        if self._window is not None:
+            out += [self._estimate(tag, x, P) for tag, x, P in self._window.drain()]
+        return out
 
-    def _finish(self, k: int) -> LiveEstimate:
+    def _estimate(self, tag: tuple[int, int, float], x: np.ndarray, P: np.ndarray) -> LiveEstimate:
+        k, nodes, last_t = tag
+        nq = self.arm.nq
+        t0 = self._t0 if self._t0 is not None else 0.0
+        return LiveEstimate(
+            t=t0 + k * self.dt,
+            q=x[:nq].copy(),
+            q_sd=np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None)),
+            nodes=nodes,
+            latency_s=self.clock() - last_t if self.clock is not None else float("nan"),
+        )
+
+    def _finish(self, k: int) -> list[LiveEstimate]:
         replies = self._pending.pop(k)
         ole = np.full(3, np.nan)
         f = np.full((3, 3), np.nan)
@@ -169,25 +204,27 @@ class LiveTracker:
             f[j] = self.cal.accel[SENSOR_FRAMES[j]].counts_to_model_frame(counts, spec.counts_per_g)
             mask[j] = np.isfinite(ole[j])
             mask[3 + j] = not bool(np.any(spec.saturated(np.asarray(xyz))))
-        tr = self.tracker
+        tr, win = self.tracker, self._window
+        shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
         if not tr.started:
             tr.start(ole, f)
         else:
-            for _ in range(k - self._last_done):
-                tr.predict()
+            for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline,
+                tr.predict()  # an update without sensor rows (the neutral prior when due)
+                x_prior, P_prior = tr.x.copy(), tr.P
+                tr.update(_NO_OLE, _NO_F9, _NO_MASK)
+                if win is not None:
+                    shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
+            tr.predict()
+        x_prior, P_prior = tr.x.copy(), tr.P
         res = tr.update(ole, f.ravel(), mask)
-        nq = self.arm.nq
-        last_t = max(v[0] for v in replies.values())
-        t0 = self._t0 if self._t0 is not None else 0.0
+        tag = (k, len(replies), max(v[0] for v in replies.values()))
         self._last_done = k
         self.cycles += 1
-        return LiveEstimate(
-            t=t0 + k * self.dt,
-            q=res.x[:nq].copy(),
-            q_sd=np.sqrt(np.diagonal(tr.P)[:nq]),
-            nodes=len(replies),
-            latency_s=self.clock() - last_t if self.clock is not None else float("nan"),
-        )
+        if win is None:
+            return [self._estimate(tag, res.x, tr.P)]
+        shown += win.push(x_prior, P_prior, res.x, tr.P, tag)
+        return [self._estimate(*e) for e in shown]
 
     def feed_rows(
         self, rows: Iterable[tuple[float, str, int, int, int, int, int]]
@@ -239,6 +276,7 @@ def run_live(
     sim_counts: dict[int, np.ndarray] | None = None,
     stop: object | None = None,
     max_replies: int | None = None,
+    lag_s: float = 0.0,
 ) -> dict[str, object]:
     """Poll the network, track every cycle, write the recording and the angles as they come.
 
@@ -254,6 +292,7 @@ def run_live(
         sim_counts: counts per node (N, 4) for the simulated nodes to play.
         stop: a threading.Event that ends the run.
         max_replies: stop after this many replies.
+        lag_s: show each cycle this much later, fixed-lag smoothed (see LiveTracker).
 
     Returns:
         Summary: cycles, replies, latency percentiles [ms] (host receipt -> estimate, and
@@ -284,10 +323,13 @@ def run_live(
         client = NetworkClient(str(port), rate_hz=rate_hz, recording=writer)
         with client:
             t0 = client.start_monotonic or time.monotonic()
-            live = LiveTracker(calibration, rate_hz, clock=lambda: time.monotonic() - t0)
+            live = LiveTracker(
+                calibration, rate_hz, clock=lambda: time.monotonic() - t0, lag_s=lag_s
+            )
             if angles_path is not None:
                 angles = AnglesWriter(angles_path, live.arm.joint_names)
             cycle_seqs: list[tuple[int, int]] = []
+            done_seqs: deque[list[tuple[int, int]]] = deque()  # per cycle, until shown
             samples = client.samples(
                 duration_s=duration_s,
                 stop=stop,  # type: ignore[arg-type]
@@ -295,14 +337,19 @@ def run_live(
             )
             for sample in samples:
                 r = sample.reply
+                before = live.cycles
                 ests = live.feed(sample.t, r.node, r.encoder, (r.x, r.y, r.z), seq=r.seq)
+                if net is not None and live.cycles > before:
+                    done_seqs.append(cycle_seqs)
+                    done_seqs.extend([] for _ in range(live.cycles - before - 1))
+                    cycle_seqs = []
                 if net is not None and ests:
                     done = time.monotonic()
-                    for node, seq in cycle_seqs:
-                        entry = net.sample_log.get(node, seq)
-                        if entry is not None:
-                            lat_node.append(done - entry[0])
-                    cycle_seqs = []
+                    for _ in ests:
+                        for node, seq in done_seqs.popleft() if done_seqs else ():
+                            entry = net.sample_log.get(node, seq)
+                            if entry is not None:
+                                lat_node.append(done - entry[0])
                 if net is not None:
                     cycle_seqs.append((r.node, r.seq))
                 for est in ests:

@@ -9,6 +9,7 @@ import pytest
 
 from olearm import OlearmError
 from olearm.estimation.ekf import run_ekf
+from olearm.estimation.smoother import fixed_lag_smooth
 from olearm.live import LiveTracker, run_live
 from olearm.model import ArmModel
 from olearm.recording import read_recording
@@ -24,14 +25,55 @@ def sim():  # type: ignore[no-untyped-def]
 def test_live_tracker_equals_offline_filter(sim) -> None:  # type: ignore[no-untyped-def]
     cal = sim.truth.calibration
     arm = ArmModel.default(lengths=cal.lengths)
-    live = LiveTracker(cal, sim.recording.meta.rate_hz, arm=arm)
-    rows = [(r[0], r[2], r[3], r[4], r[5], r[6], r[7]) for r in sim.recording.rows()]
+    rate = sim.recording.meta.rate_hz
+    live = LiveTracker(cal, rate, arm=arm)
+    t0 = sim.recording.rows()[0][0]
+    silent = 300  # every reply of this cycle lost: predicted through, as offline
+    rows = [
+        (r[0], r[2], r[3], r[4], r[5], r[6], r[7])
+        for r in sim.recording.rows()
+        if round((r[0] - t0) * rate) != silent
+    ]
     ests = live.feed_rows(rows) + live.flush()
-    offline = run_ekf(cal.apply(sim.recording), arm)
-    assert len(ests) == offline.t.size
+    meas = cal.apply(sim.recording)
+    meas.present[silent] = False
+    offline = run_ekf(meas, arm)
+    keep = np.arange(offline.t.size) != silent
+    assert len(ests) == keep.sum()
     q_live = np.array([e.q for e in ests])
-    np.testing.assert_allclose(q_live, offline.x[:, :7], atol=1e-9)
+    np.testing.assert_allclose(q_live, offline.x[keep, :7], atol=1e-9)
     assert live.late_dropped == 0
+
+
+def test_live_fixed_lag_equals_offline_fixed_lag(sim) -> None:  # type: ignore[no-untyped-def]
+    """lag_s = 0.1: each cycle shown 10 cycles late, smoothed over them, exactly as the
+    offline fixed-lag smoother does it, also across a cycle nobody answered."""
+    cal = sim.truth.calibration
+    arm = ArmModel.default(lengths=cal.lengths)
+    rate = sim.recording.meta.rate_hz
+    live = LiveTracker(cal, rate, arm=arm, lag_s=0.1)
+    assert live.lag_steps == 10
+    t0 = sim.recording.rows()[0][0]
+    silent = 200  # every reply of this cycle lost
+    rows = [
+        (r[0], r[2], r[3], r[4], r[5], r[6], r[7])
+        for r in sim.recording.rows()
+        if round((r[0] - t0) * rate) != silent
+    ]
+    ests = live.feed_rows(rows[:3000])
+    assert len(ests) == live.cycles - 10  # the newest 10 wait for their lag
+    ests += live.feed_rows(rows[3000:]) + live.flush()
+    meas = cal.apply(sim.recording)
+    meas.present[silent] = False
+    run = run_ekf(meas, arm, keep_covariances=True)
+    x_lag, sd_lag = fixed_lag_smooth(run, 10, arm.lower, arm.upper)
+    keep = np.arange(run.t.size) != silent
+    assert len(ests) == keep.sum()
+    np.testing.assert_allclose([e.q for e in ests], x_lag[keep, :7], atol=1e-9)
+    np.testing.assert_allclose([e.q_sd for e in ests], sd_lag[keep, :7], rtol=1e-6)
+    np.testing.assert_allclose([e.t - ests[0].t for e in ests], run.t[keep] - run.t[0], atol=1e-9)
+    with pytest.raises(OlearmError, match="lag_s"):
+        LiveTracker(cal, rate, lag_s=-0.1)
 
 
 def test_run_live_through_a_pty(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -111,3 +153,27 @@ def test_dead_node_costs_no_latency(sim) -> None:  # type: ignore[no-untyped-def
     assert np.max(lag_a[t_a < 1.9]) < 0.025
     assert np.max(lag_a[t_a > 2.2]) < 0.025
     assert np.max(lag_a) < 0.15  # at the moment it dies: dead_after_cycles
+
+
+def test_run_live_with_a_lag_shows_every_cycle_that_much_later(sim) -> None:  # type: ignore[no-untyped-def]
+    al = sim.recording.aligned()
+    counts = {
+        n: np.column_stack([np.nan_to_num(al.encoder[:, n - 1]), np.nan_to_num(al.accel[:, n - 1])])
+        for n in (1, 2, 3)
+    }
+    seen: list = []
+    res = run_live(
+        calibration=sim.truth.calibration,
+        simulate=True,
+        duration_s=30.0,
+        max_replies=300,
+        on_estimate=seen.append,
+        sim_counts=counts,
+        lag_s=0.1,
+    )
+    assert len(seen) == res["cycles"]  # the last 10 come at the end, smoothed with less
+    lat = res["latency_ms_receipt_to_estimate"]
+    assert isinstance(lat, dict) and 95.0 <= lat["p50"] <= 150.0
+    lat_node = res["latency_ms_node_sample_to_estimate"]
+    assert isinstance(lat_node, dict) and 95.0 <= lat_node["p50"] <= 150.0
+    assert np.all(np.diff([e.t for e in seen]) > 0)

@@ -1,14 +1,20 @@
 """Rauch-Tung-Striebel smoother over an EKF pass (filterpy has none for the EKF), full or
-fixed-lag."""
+fixed-lag, offline or step by step (:class:`FixedLagWindow`, what live tracking uses)."""
 
 from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 
 from olearm.errors import OlearmError
 from olearm.estimation.ekf import FilterRun
 
-__all__ = ["fixed_lag_smooth", "rts_smooth"]
+__all__ = ["FixedLagWindow", "fixed_lag_smooth", "rts_smooth"]
+
+T = TypeVar("T")
 
 
 def rts_smooth(
@@ -77,8 +83,9 @@ def fixed_lag_smooth(
 
     The RTS recursion of :func:`rts_smooth` run back from step k + L to k only, so the
     estimate at k uses no measurement later than k + L: what a live tracker delayed by L
-    steps could show. L = 0 is the filter; L >= n is the full RTS smoother. Uses the same
-    forward pass (``keep_covariances=True``).
+    steps could show (:class:`FixedLagWindow` does it step by step; the two are tested
+    equal). L = 0 is the filter; L >= n is the full RTS smoother. Uses the same forward
+    pass (``keep_covariances=True``).
 
     Args:
         run: the forward pass.
@@ -107,3 +114,87 @@ def fixed_lag_smooth(
         xs_all[k] = xs
         sd_all[k] = np.sqrt(np.clip(np.diag(Ps), 0.0, None))
     return xs_all, sd_all
+
+
+@dataclass
+class _Step(Generic[T]):
+    x: np.ndarray
+    P: np.ndarray
+    x_prior: np.ndarray
+    P_prior: np.ndarray
+    tag: T | None
+    C: np.ndarray | None = None  # gain to the next step
+
+
+class FixedLagWindow(Generic[T]):
+    """Fixed-lag RTS smoothing one filter step at a time.
+
+    Push each step's prior and posterior as the filter makes them; once L more steps have
+    come, the step is handed back smoothed over them (the same recursion as
+    :func:`fixed_lag_smooth`, tested equal). Each step carries a tag (what the caller needs
+    to report it, or None for a step not to report, e.g. a cycle predicted through).
+
+    Args:
+        F: the filter's transition matrix (n, n).
+        lag_steps: the lag L [steps], >= 0.
+        lower: joint lower limits [rad] to enforce on the smoothed angles.
+        upper: joint upper limits [rad].
+    """
+
+    def __init__(
+        self,
+        F: np.ndarray,
+        lag_steps: int,
+        lower: np.ndarray | None = None,
+        upper: np.ndarray | None = None,
+    ) -> None:
+        if lag_steps < 0:
+            raise OlearmError(f"lag_steps must be >= 0, got {lag_steps}")
+        self.F = np.asarray(F, float)
+        self.lag = int(lag_steps)
+        self.lower, self.upper = lower, upper
+        self._steps: deque[_Step[T]] = deque()
+
+    def __len__(self) -> int:
+        return len(self._steps)
+
+    def push(
+        self,
+        x_prior: np.ndarray,
+        P_prior: np.ndarray,
+        x_post: np.ndarray,
+        P_post: np.ndarray,
+        tag: T | None,
+    ) -> list[tuple[T, np.ndarray, np.ndarray]]:
+        """Add the newest step; return the step L back, smoothed, if it has a tag.
+
+        Returns:
+            [] or [(tag, x_s (n,), P_s (n, n))]. The arrays are copied on the way in.
+        """
+        if self._steps:
+            prev = self._steps[-1]
+            prev.C = np.linalg.solve(P_prior, self.F @ prev.P).T
+        self._steps.append(_Step(x_post.copy(), P_post.copy(), x_prior.copy(), P_prior.copy(), tag))
+        return self._emit() if len(self._steps) > self.lag else []
+
+    def drain(self) -> list[tuple[T, np.ndarray, np.ndarray]]:
+        """The steps still waiting, smoothed with the steps there are after them."""
+        out: list[tuple[T, np.ndarray, np.ndarray]] = []
+        while self._steps:
+            out += self._emit()
+        return out
+
+    def _emit(self) -> list[tuple[T, np.ndarray, np.ndarray]]:
+        oldest = self._steps.popleft()
+        if oldest.tag is None:
+            return []
+        chain = [oldest, *self._steps]
+        x, P = chain[-1].x, chain[-1].P
+        for j in range(len(chain) - 2, -1, -1):
+            st, nxt = chain[j], chain[j + 1]
+            assert st.C is not None
+            x = st.x + st.C @ (x - nxt.x_prior)
+            P = st.P + st.C @ (P - nxt.P_prior) @ st.C.T
+            if self.lower is not None and self.upper is not None:
+                x[: self.lower.size] = np.clip(x[: self.lower.size], self.lower, self.upper)
+        return [(oldest.tag, np.array(x), np.array(P))]
