@@ -32,6 +32,17 @@ RUNS: dict[str, list[str]] = {
         "--session",
         "thorough",
     ],
+    "calibration_thorough_40_79": [
+        "bench",
+        "--json",
+        "--calibration",
+        "--subjects",
+        "40",
+        "--first-subject",
+        "40",
+        "--session",
+        "thorough",
+    ],
 }
 QUICK: dict[str, list[str]] = {
     "bench": ["bench", "--json", "--quick", "--methods", "ekf,paper", "--no-fitted"],

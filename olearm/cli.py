@@ -181,8 +181,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.calibration:
         from olearm import calibration_bench
 
+        n = args.subjects or (2 if args.quick else 20)
         res = calibration_bench.run(
-            args.subjects or (2 if args.quick else 20), args.session, progress=not args.json
+            n,
+            args.session,
+            progress=not args.json,
+            subject_ids=range(args.first_subject, args.first_subject + n),
         )
     else:
         methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
@@ -376,6 +380,12 @@ def _parser() -> argparse.ArgumentParser:
         help="score calibration fits against simulated subjects instead of tracking",
     )
     b.add_argument("--subjects", type=int, help="subjects of --calibration (default 20)")
+    b.add_argument(
+        "--first-subject",
+        type=int,
+        default=0,
+        help="--calibration: first subject id (ids first .. first + subjects - 1)",
+    )
     b.add_argument(
         "--session", default="default", help="session plan of --calibration: default, thorough"
     )

@@ -45,8 +45,12 @@ def test_effective_mounting_folds_in_the_rotation_of_the_cross_axis_matrix() -> 
     assert np.rad2deg(gap) < 2.0  # the misalignment is small
 
 
-def test_run_scores_one_subject_against_its_truth() -> None:
+def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     res = calibration_bench.run(subject_ids=[1], workers=1)["calibration"]
+    out = tmp_path / "one.json"  # the CLI picks the same subject by its id
+    assert main(["bench", "--calibration", "--subjects", "1", "--first-subject", "1", "--json",
+                 "-o", str(out)]) == 0  # fmt: skip
+    assert json.loads(out.read_text())["calibration"]["accel"] == res["accel"]
     assert res["session"] == "default" and res["holds"] == 64 and res["subjects"] == 1
     assert 240 < res["session_duration_s"] < 260
     for o in res["ole"].values():

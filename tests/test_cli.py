@@ -102,6 +102,9 @@ def test_bench_quick_writes_the_json_contract(
                 assert np.isfinite(r[key])
         assert methods["ekf"]["speedup_vs_naive"] > 1.0
         assert "ekf_fitted_calibration" in methods
+        ekf = methods["ekf"]  # timed 3 times, the fastest kept, the first pass next to it
+        assert ekf["timing_repeats"] == 3 and methods["paper"]["timing_repeats"] == 1
+        assert ekf["steps_per_s"] >= ekf["steps_per_s_first_pass"]
     assert d["seeds"] == {"paper_protocol": 2009, "ue_adl": 2021}
 
 
