@@ -22,6 +22,8 @@ RUNS: dict[str, list[str]] = {
     "bench_seed1": ["bench", "--json", "--methods", "ekf,smoother,paper", "--seed", "1"],
     "bench_seed2": ["bench", "--json", "--methods", "ekf,smoother,paper", "--seed", "2"],
     "speed": ["bench", "--json", "--methods", "ekf,smoother,ekf_naive", "--no-fitted"],
+    "fixed_lag_seed1": ["bench", "--json", "--methods", "fixed_lag", "--no-fitted", "--seed", "1"],
+    "fixed_lag_seed2": ["bench", "--json", "--methods", "fixed_lag", "--no-fitted", "--seed", "2"],
     "calibration_default": ["bench", "--json", "--calibration", "--subjects", "40"],
     "calibration_thorough": [
         "bench",
