@@ -44,10 +44,15 @@ def rts_smooth(
     return xs, sd
 
 
-def _gains(run: FilterRun) -> tuple[np.ndarray, int]:
-    """Smoother gains C_k = P_k F' (P⁻_{k+1})⁻¹ for every step after the first, and that step."""
+def _require_covariances(run: FilterRun) -> None:
     if run.P_post is None or run.P_prior is None or run.x_prior is None or run.F is None:
         raise OlearmError("the forward pass did not keep covariances (keep_covariances=True)")
+
+
+def _gains(run: FilterRun) -> tuple[np.ndarray, int]:
+    """Smoother gains C_k = P_k F' (P⁻_{k+1})⁻¹ for every step after the first, and that step."""
+    _require_covariances(run)
+    assert run.P_post is not None and run.P_prior is not None and run.F is not None
     first = int(run.info.get("first_step", 0))
     C = np.zeros_like(run.P_post)
     for k in range(first, run.x.shape[0] - 1):
@@ -83,8 +88,8 @@ def fixed_lag_smooth(
 
     The RTS recursion of :func:`rts_smooth` run back from step k + L to k only, so the
     estimate at k uses no measurement later than k + L: what a live tracker delayed by L
-    steps could show (:class:`FixedLagWindow` does it step by step; the two are tested
-    equal). L = 0 is the filter; L >= n is the full RTS smoother. Uses the same forward
+    steps could show (the steps go through :class:`FixedLagWindow`, as live). L = 0 is the
+    filter; L >= n is the full RTS smoother. Uses the same forward
     pass (``keep_covariances=True``).
 
     Args:
@@ -97,22 +102,18 @@ def fixed_lag_smooth(
         x_L (n, dim_x) and sd_L (n, dim_x); the last L steps, which have less than L steps
         after them, are smoothed with what there is.
     """
-    if lag_steps < 0:
-        raise OlearmError(f"lag_steps must be >= 0, got {lag_steps}")
-    C, first = _gains(run)
-    assert run.P_post is not None
-    n = run.x.shape[0]
+    _require_covariances(run)
+    assert run.x_prior is not None and run.P_prior is not None and run.P_post is not None
+    assert run.F is not None
+    window: FixedLagWindow[int] = FixedLagWindow(run.F, lag_steps, lower, upper)
     xs_all = run.x.copy()
     sd_all = run.sd.copy()
-    for k in range(first, n - 1):
-        end = min(k + lag_steps, n - 1)
-        if end == k:
-            continue
-        xs, Ps = run.x[end].copy(), run.P_post[end].copy()
-        for j in range(end - 1, k - 1, -1):
-            xs, Ps = _back_step(run, C, j, xs, Ps, lower, upper)
-        xs_all[k] = xs
-        sd_all[k] = np.sqrt(np.clip(np.diag(Ps), 0.0, None))
+    out: list[tuple[int, np.ndarray, np.ndarray]] = []
+    for k in range(int(run.info.get("first_step", 0)), run.x.shape[0]):
+        out += window.push(run.x_prior[k], run.P_prior[k], run.x[k], run.P_post[k], k)
+    for k, x, P in out + window.drain():
+        xs_all[k] = x
+        sd_all[k] = np.sqrt(np.clip(np.diag(P), 0.0, None))
     return xs_all, sd_all
 
 
