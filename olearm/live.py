@@ -216,7 +216,7 @@ class LiveTracker:
                 if win is not None:
                     shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
             tr.predict()
-        x_prior, P_prior = tr.x.copy(), tr.P
+        x_prior, P_prior = (tr.x.copy(), tr.P) if win is not None else (tr.x, tr.P)
         res = tr.update(ole, f.ravel(), mask)
         tag = (k, len(replies), max(v[0] for v in replies.values()))
         self._last_done = k

@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from olearm import CalibrationError
 from olearm.calibration import SubjectCalibration
+from olearm.calibration_bench import effective_mounting as _effective_mount
 from olearm.calibration_fit import calibrate, segment_lengths
 from olearm.calibration_session import (
     GESTURE_ANGLES_DEG,
@@ -42,13 +43,6 @@ def thorough() -> tuple[SubjectCalibration, SubjectCalibration, CalibrationSessi
     session = CalibrationSession(rec, tuple(holds), "sim.csv", "sim_poses.csv")
     cal, report = calibrate(session, lengths=true.lengths)
     return true, cal, session, report
-
-
-def _effective_mount(true: SubjectCalibration, frame: str) -> np.ndarray:
-    """True R_model_sensor with the rotation part of the cross-axis matrix folded in."""
-    a = true.accel[frame]
-    U, _, Vt = np.linalg.svd(a.errors.gain @ a.R_model_sensor.T)  # = P Q, Q = U Vt
-    return (U @ Vt).T
 
 
 def test_ole_error_at_held_out_angles_is_within_1_deg(thorough) -> None:
