@@ -151,6 +151,8 @@ def run(
     ids = list(subject_ids) if subject_ids is not None else list(range(subjects))
     if not ids:
         raise OlearmError("the calibration benchmark needs at least one subject")
+    if min(ids) < 0:
+        raise OlearmError(f"subject ids must be >= 0, got {min(ids)}")
     job = functools.partial(_one_subject, session=session)
     bar = tqdm(total=len(ids), desc=f"calibration ({session})", disable=not progress)
     res: list[dict[str, object]] = []

@@ -63,6 +63,9 @@ def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
         calibration_bench.run(1, "quick")
     with pytest.raises(OlearmError, match="at least one subject"):
         calibration_bench.run(subject_ids=[])
+    with pytest.raises(OlearmError, match="subject ids must be >= 0"):
+        calibration_bench.run(subject_ids=[-1])
+    assert main(["bench", "--calibration", "--subjects", "1", "--first-subject", "-2"]) == 2
 
 
 def test_cli_bench_calibration(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
