@@ -13,6 +13,7 @@ from olearm import OlearmError, UnknownNameError
 from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
 from olearm.estimation.filter_model import FilterModel
 from olearm.estimation.kalman import GatedEKF
+from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.measurement import SensorModel
 from olearm.model import ArmModel
 from olearm.recording import Recording, RecordingMeta
@@ -103,6 +104,56 @@ def test_gated_update_equals_filterpy_update() -> None:
     np.testing.assert_allclose(ours.P, ref.P, atol=1e-10)
     y = z - (H @ x)[:, 0]
     assert res.nis == pytest.approx(float(y @ np.linalg.solve(H @ P @ H.T + np.diag(R), y)))
+
+
+def test_gated_update_nis_over_leading_rows_and_gate() -> None:
+    """The NIS of the first rows (sensor rows before priors) and a rejected block: the
+    update then equals filterpy's with the kept rows only."""
+    rng = np.random.default_rng(24)
+    n, m = 21, 12
+    A = rng.normal(size=(n, n))
+    P = A @ A.T + np.eye(n)
+    H = rng.normal(size=(m, n))
+    R = rng.uniform(0.1, 2.0, m)
+    x = rng.normal(size=(n, 1))
+    z = (H @ x)[:, 0] + rng.normal(scale=0.1, size=m)
+    z[3:6] += 100.0  # block 1 (rows 3-5) is an outlier
+    ref, ours = ExtendedKalmanFilter(n, m), GatedEKF(n, m)
+    for kf in (ref, ours):
+        kf.x, kf.P = x.copy(), P.copy()
+    res = ours.update_gated(
+        z, (H @ x)[:, 0], H, R, np.array([0, 1, 2]), np.full(3, 10.0),
+        np.array([[3, 4, 5], [6, 7, 8]]), np.full(2, 12.0), nis_rows=9,
+    )  # fmt: skip
+    assert res.rejected_blocks == (3,)
+    keep = np.r_[0:3, 6:12]
+    ref.update(z[keep][:, None], lambda _x: H[keep], lambda xx: H[keep] @ xx, R=np.diag(R[keep]))
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-10)
+    np.testing.assert_allclose(ours.P, ref.P, atol=1e-10)
+    first = np.r_[0:3, 6:9]  # the used rows among the first nine
+    y = z[first] - (H[first] @ x)[:, 0]
+    S = H[first] @ P @ H[first].T + np.diag(R[first])
+    assert res.dof == 6
+    assert res.nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
+
+
+def test_gated_update_refuses_a_covariance_that_is_not_positive_definite() -> None:
+    n = 4
+    kf = GatedEKF(n, 2)
+    kf.x, kf.P = np.zeros((n, 1)), -np.eye(n)
+    H = np.eye(2, n)
+    with pytest.raises(OlearmError, match="not positive definite"):
+        kf.update_gated(
+            np.ones(2), np.zeros(2), H, np.full(2, 0.01), np.array([0, 1]), np.full(2, 9.0),
+            np.zeros((0, 3), np.int64), np.zeros(0),
+        )  # fmt: skip
+
+
+def test_clamp_to_limits_stops_rates_pushing_outwards() -> None:
+    lower, upper = np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0])
+    x = np.array([-1.5, 1.2, 0.5, -2.0, -3.0, 4.0, 9.0])
+    clamp_to_limits(x, lower, upper)
+    np.testing.assert_array_equal(x, [-1.0, 1.0, 0.5, 0.0, -3.0, 4.0, 9.0])
 
 
 def test_sparse_predict_equals_filterpy_predict() -> None:

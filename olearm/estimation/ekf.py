@@ -20,6 +20,7 @@ from olearm.calibration import Measurements
 from olearm.errors import OlearmError
 from olearm.estimation.filter_model import EkfConfig, FilterModel, Layout
 from olearm.estimation.kalman import GatedEKF, GateResult, gate
+from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.start import initial_fit
 from olearm.model import ArmModel
 
@@ -168,6 +169,7 @@ class EkfTracker:
         symmetric_update(P0, np.ascontiguousarray(H), self.fm.R, hx * 0)
         ptr = np.arange(x.size + 1, dtype=np.int64)
         sparse_predict(ptr, ptr[:-1], np.ones(x.size), x, P0, P0)
+        clamp_to_limits(x.copy(), self.arm.lower, self.arm.upper)
 
     @property
     def x(self) -> np.ndarray:
@@ -236,11 +238,12 @@ class EkfTracker:
             res = _naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
         else:
             fm.measure(kf.x[:, 0], self._hx, self._H)
+            rows = lay.rows
             res = kf.update_gated(
-                z[idx],
-                self._hx[idx],
-                self._H[idx],
-                fm.R[idx],
+                z[rows],
+                self._hx[rows],
+                self._H[rows],
+                fm.R[rows],
                 lay.scalar_rows,
                 s_thr,
                 lay.triple_rows,
@@ -259,14 +262,7 @@ class EkfTracker:
             streak[seen & ~rej] = 0
             self._streaking = bool(streak.any())
         xs = kf.x[:, 0]
-        qs = xs[:nq]
-        lower, upper = self.arm.lower, self.arm.upper
-        if ((qs - lower) * (qs - upper) > 0).any():
-            lo_hit, hi_hit = qs < lower, qs > upper
-            qs[lo_hit], qs[hi_hit] = lower[lo_hit], upper[hi_hit]
-            vs = xs[nq : 2 * nq]
-            vs[lo_hit & (vs < 0)] = 0.0
-            vs[hi_hit & (vs > 0)] = 0.0
+        clamp_to_limits(xs, self.arm.lower, self.arm.upper)
         nis = res.nis if res.dof else float("nan")
         return StepResult(xs, res.innovation, idx[: lay.n_meas], nis, res.dof, rej)
 
@@ -344,11 +340,12 @@ def run_ekf(
         dof[i] = res.dof
         nis[i] = res.nis
         X[i] = res.x
-        SD[i] = np.sqrt(np.diagonal(kf.P))
+        SD[i] = kf.P.diagonal()
         if keep_covariances:
             Pu[i] = kf.P
         if on_step is not None:
             on_step(i, res.x)
+    np.sqrt(SD, out=SD)
     run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped)
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F

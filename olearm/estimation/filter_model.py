@@ -188,6 +188,7 @@ class Layout:
 
     Attributes:
         idx: rows of the stacked z in use.
+        rows: the same as a slice when they are the leading rows (a view, no copy), else idx.
         n_meas: how many of them are sensor rows (they come first).
         with_prior: whether the prior rows are included.
         scalar_blocks, triple_blocks: block numbers present (0-2 OLE, 3-5 modules).
@@ -200,6 +201,8 @@ class Layout:
         avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.full(nq, with_prior)])
         self.with_prior = with_prior
         self.idx = np.flatnonzero(avail)
+        prefix = bool(np.array_equal(self.idx, np.arange(self.idx.size)))
+        self.rows: np.ndarray | slice = slice(0, self.idx.size) if prefix else self.idx
         self.n_meas = int(np.count_nonzero(avail[:12]))
         remap = np.full(avail.size, -1)
         remap[self.idx] = np.arange(self.idx.size)

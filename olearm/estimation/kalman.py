@@ -14,6 +14,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.linalg import expm
 
+from olearm.errors import OlearmError
 from olearm.estimation.kernels import sparse_predict, symmetric_update
 
 __all__ = ["GateResult", "GatedEKF", "constant_acceleration", "gate", "singer"]
@@ -136,8 +137,33 @@ class GateResult:
     innovation: np.ndarray
 
 
+def _update(
+    P: np.ndarray, H: np.ndarray, R_diag: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    try:
+        return symmetric_update(P, np.ascontiguousarray(H), R_diag, y)
+    except ValueError as e:
+        raise OlearmError(
+            f"EKF update failed: {e} (the state covariance is no longer positive definite; "
+            "check the process and measurement noise settings)"
+        ) from None
+
+
+_ARANGE = [np.arange(k) for k in range(64)]
+for _a in _ARANGE:
+    _a.flags.writeable = False
+
+
+def _arange(k: int) -> np.ndarray:
+    return _ARANGE[k] if k < len(_ARANGE) else np.arange(k)
+
+
 class GatedEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with a gated, solve-based update (state as a column vector)."""
+    """filterpy's EKF with a gated, Cholesky-based update (state as a column vector).
+
+    ``update_gated`` sets ``x``, ``P``, ``S`` and ``y`` like filterpy's ``update``; the
+    gain ``K`` is never formed (the update does not need it), so ``K`` is not set.
+    """
 
     x: np.ndarray
     P: np.ndarray
@@ -198,7 +224,8 @@ class GatedEKF(ExtendedKalmanFilter):
         P: np.ndarray = self.P
         x: np.ndarray = self.x
         y = z - hx
-        dx, P_new, total, S, K = symmetric_update(P, np.ascontiguousarray(H), R_diag, y)
+        dx, P_new, w, S = _update(P, H, R_diag, y)
+        total = float(w @ w)
         if thr_min is None:
             thr_min = min(
                 float(scalar_thr.min()) if scalar_thr.size else np.inf,
@@ -214,22 +241,20 @@ class GatedEKF(ExtendedKalmanFilter):
             if used.size == 0:
                 self.y = np.zeros((0, 1))
                 return GateResult(used, tuple(rejected), 0.0, 0, y)
-            Hu = np.ascontiguousarray(H[used])
             yu = y[used]
-            dx, P_new, total, S, K = symmetric_update(P, Hu, R_diag[used], yu)
+            dx, P_new, w, S = _update(P, H[used], R_diag[used], yu)
+            total = float(w @ w)
         else:
-            used = np.arange(z.size)
+            used = _arange(z.size)
             yu = y
         m = used.size if nis_rows is None else int(np.count_nonzero(used < nis_rows))
         if m == used.size:
             nis = total
-        elif m == 0:
-            nis = 0.0
-        else:
-            nis = float(yu[:m] @ np.linalg.solve(S[:m, :m], yu[:m]))
+        else:  # the used rows keep their order, so the NIS rows lead: |w[:m]|²
+            nis = float(w[:m] @ w[:m])
         self.x = x + dx[:, None]
         self.P = P_new
-        self.S, self.K, self.y = S, K, yu[:, None]
+        self.S, self.y = S, yu[:, None]
         self.x_post = self.x
         self.P_post = self.P
         return GateResult(used, tuple(rejected), nis, m, y)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["accel_measurement_kernel", "sparse_predict", "symmetric_update"]
+__all__ = ["accel_measurement_kernel", "clamp_to_limits", "sparse_predict", "symmetric_update"]
 
 
 @njit(cache=True)
@@ -103,20 +103,25 @@ def accel_measurement_kernel(
 @njit(cache=True)
 def symmetric_update(
     P: np.ndarray, H: np.ndarray, R_diag: np.ndarray, y: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
-    """Kalman update with diagonal R in the symmetric form P - (HP)ᵀ S⁻¹ (HP).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Kalman update with diagonal R in the symmetric form P - (HP)ᵀ S⁻¹ (HP), by Cholesky.
 
-    Algebraically equal to the Joseph form for the optimal gain, at a quarter of its
-    arithmetic (no n x n x n products); the result is symmetrised.
+    With S = L Lᵀ and A = L⁻¹ HP: the correction is Aᵀ L⁻¹ y and the posterior P - AᵀA,
+    algebraically equal to the Joseph form for the optimal gain at a fraction of its
+    arithmetic; the result is symmetrised. w = L⁻¹ y gives the NIS of any leading block
+    of rows for free: yₖᵀ Sₖ⁻¹ yₖ = |w[:k]|² for the first k rows (L is lower triangular).
 
     Args:
         P: prior covariance (n, n), symmetric.
         H: measurement Jacobian (m, n).
-        R_diag: measurement variances (m,).
+        R_diag: measurement variances (m,), > 0.
         y: innovation (m,).
 
     Returns:
-        (state correction K y, posterior covariance, NIS yᵀS⁻¹y, S, K).
+        (state correction K y, posterior covariance, w = L⁻¹ y, S).
+
+    Raises:
+        ValueError: S is not positive definite (P has lost its positive definiteness).
     """
     n = P.shape[0]
     m = H.shape[0]
@@ -124,23 +129,57 @@ def symmetric_update(
     S = HP @ H.T
     for i in range(m):
         S[i, i] += R_diag[i]
-    rhs = np.empty((m, n + 1))
-    rhs[:, :n] = HP
-    rhs[:, n] = y
-    sol = np.linalg.solve(S, rhs)
-    Kt = np.ascontiguousarray(sol[:, :n])
-    nis = 0.0
+    L = np.zeros((m, m))
+    for j in range(m):
+        s = S[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            raise ValueError("innovation covariance S is not positive definite")
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, m):
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    A = HP  # overwritten in place by L⁻¹ HP (forward substitution), w likewise
+    w = y.copy()
     for i in range(m):
-        nis += y[i] * sol[i, n]
-    dx = Kt.T @ y
-    D = HP.T @ Kt
+        inv = 1.0 / L[i, i]
+        for k in range(i):
+            lik = L[i, k]
+            w[i] -= lik * w[k]
+            for c in range(n):
+                A[i, c] -= lik * A[k, c]
+        w[i] *= inv
+        for c in range(n):
+            A[i, c] *= inv
+    dx = A.T @ w
+    D = A.T @ A
     P_new = np.empty((n, n))
     for i in range(n):
         for j in range(i, n):
             v = P[i, j] - 0.5 * (D[i, j] + D[j, i])
             P_new[i, j] = v
             P_new[j, i] = v
-    return dx, P_new, nis, S, np.ascontiguousarray(Kt.T)
+    return dx, P_new, w, S
+
+
+@njit(cache=True)
+def clamp_to_limits(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Clamp the joint angles x[:nq] into [lower, upper] in place and stop a joint's rate
+    x[nq:2nq] where it pushes beyond the limit it sits at."""
+    nq = lower.size
+    for i in range(nq):
+        if x[i] < lower[i]:
+            x[i] = lower[i]
+            if x[nq + i] < 0.0:
+                x[nq + i] = 0.0
+        elif x[i] > upper[i]:
+            x[i] = upper[i]
+            if x[nq + i] > 0.0:
+                x[nq + i] = 0.0
 
 
 @njit(cache=True)

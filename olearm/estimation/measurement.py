@@ -172,10 +172,12 @@ class SensorModel:
         linear part (nf, 3)."""
         model, data = self.model, self.data
         pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
-        fids = self.frame_ids
-        D4 = np.array([pin.getFrameAccelerationDerivatives(model, data, f, _LOCAL) for f in fids])
-        R = np.array([pin.updateFramePlacement(model, data, f).rotation for f in fids])
-        acc = np.array([pin.getFrameAcceleration(model, data, f, _LOCAL).linear for f in fids])
+        nf = len(self.frame_ids)
+        D4, R, acc = np.empty((nf, 4, 6, self.nq)), np.empty((nf, 3, 3)), np.empty((nf, 3))
+        for k, f in enumerate(self.frame_ids):
+            D4[k] = pin.getFrameAccelerationDerivatives(model, data, f, _LOCAL)
+            R[k] = pin.updateFramePlacement(model, data, f).rotation
+            acc[k] = pin.getFrameAcceleration(model, data, f, _LOCAL).linear
         return D4, R, acc
 
     def measure_into_numpy(
