@@ -17,13 +17,14 @@ from olearm.arm_urdf import SENSOR_FRAMES
 from olearm.errors import CalibrationError
 from olearm.model import ArmModel
 
-__all__ = ["HOLD_DIRECTION_SD_DEG", "ChainFit", "fit_chain"]
+__all__ = ["HOLD_DIRECTION_SD_DEG", "ChainFit", "fit_chain", "rms"]
 
 HOLD_DIRECTION_SD_DEG = 0.7
 """Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
 
 
-def _rms(x: np.ndarray) -> float:
+def rms(x: np.ndarray) -> float:
+    """Root mean square of all entries (NaN for none), in the unit of x."""
     return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")
 
 
@@ -88,9 +89,9 @@ def _fit_module(
         e = sol.fun * np.repeat(sig, [m, m_t, 3 * m])
         new = np.array(
             [
-                max(_rms(e[:m]) / math.sqrt(dof), 5e-4) if m else sig[0],
-                max(_rms(e[m : m + m_t]) / math.sqrt(dof), 5e-4) if m_t else sig[1],
-                max(_rms(e[m + m_t :]) * math.sqrt(1.5 / dof), 2e-3),
+                max(rms(e[:m]) / math.sqrt(dof), 5e-4) if m else sig[0],
+                max(rms(e[m : m + m_t]) / math.sqrt(dof), 5e-4) if m_t else sig[1],
+                max(rms(e[m + m_t :]) * math.sqrt(1.5 / dof), 2e-3),
             ]
         )
         if np.allclose(new, sig, rtol=0.05):

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from olearm.arm_urdf import OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration import AccelCalibration
-from olearm.calibration_accel import _rms
+from olearm.calibration_accel import rms
 from olearm.calibration_report import AccelFitReport, HoldReport, OleFitReport
 from olearm.calibration_session import POSES, PoseHold
 from olearm.sensors.ole import OleSensor
@@ -79,18 +79,18 @@ def ole_report(
     note: str,
     lim: QualityLimits,
 ) -> OleFitReport:
-    rms, worst = _rms(resid), float(np.max(np.abs(resid)))
+    r, worst = rms(resid), float(np.max(np.abs(resid)))
     warn = [note] if note else []
-    if rms > lim.ole_rms_deg:
-        warn.append(f"RMS residual {rms:.2f}° > {lim.ole_rms_deg:g}°")
+    if r > lim.ole_rms_deg:
+        warn.append(f"RMS residual {r:.2f}° > {lim.ole_rms_deg:g}°")
     for i, e in zip(idx, resid, strict=True):
         if abs(e) > lim.ole_hold_deg:
             warn.append(f"{hold_label(i, holds[i])}: residual {e:+.1f}°: wrong pose or reading?")
     a = sensor.table.alpha_c if sensor.table is not None else np.zeros(2)
     rng = (math.degrees(a[0]), math.degrees(a[-1]))
-    ok = rms <= lim.ole_rms_deg and worst <= lim.ole_hold_deg
+    ok = r <= lim.ole_rms_deg and worst <= lim.ole_hold_deg
     return OleFitReport(
-        joint, len(idx), rng, sensor.radius_m, sensor.zero_count, tuple(resid.tolist()), rms,
+        joint, len(idx), rng, sensor.radius_m, sensor.zero_count, tuple(resid.tolist()), r,
         worst, ok, tuple(warn),
     )  # fmt: skip
 
@@ -108,7 +108,7 @@ def accel_report(
     mount_sd_deg: np.ndarray,
     lim: QualityLimits,
 ) -> AccelFitReport:
-    rn, rd = _rms(norm_mg), _rms(dir_deg)
+    rn, rd = rms(norm_mg), rms(dir_deg)
     checks = [
         (rn > lim.accel_norm_rms_mg, f"RMS |f|-1g {rn:.1f} mg > {lim.accel_norm_rms_mg:g} mg"),
         (rd > lim.accel_dir_rms_deg, f"RMS direction {rd:.1f}° > {lim.accel_dir_rms_deg:g}°"),
