@@ -41,6 +41,7 @@ from olearm.calibration_quality import (
     HoldData,
     QualityLimits,
     accel_report,
+    hold_label,
     hold_report,
     ole_report,
 )
@@ -126,7 +127,16 @@ def _hold_data(session: CalibrationSession, trim_s: float) -> list[HoldData]:
     al = rec.aligned()
     spec = rec.meta.device.accel
     out = []
+    if al.t.size < 2:
+        raise CalibrationError("the session recording has fewer than two polling cycles")
+    half = 0.5 * float(np.median(np.diff(al.t)))
+    t_first, t_last = float(al.t[0]) - half, float(al.t[-1]) + half
     for i, h in enumerate(session.holds):
+        if h.t_start < t_first or h.t_end > t_last:
+            raise CalibrationError(
+                f"{hold_label(i, h)} is not inside the recording ({al.t[0]:g}-{al.t[-1]:g} s): "
+                "wrong times in the poses file, or the recording was cut short?"
+            )
         trim = min(trim_s, 0.2 * (h.t_end - h.t_start))
         sel = (al.t >= h.t_start + trim) & (al.t <= h.t_end - trim)
         n, cm, cs = np.zeros(3, int), np.zeros(3), np.zeros(3)
@@ -282,6 +292,8 @@ def calibrate(
         raise OlearmError(f"accel_model must be one of {ACCEL_MODELS}, got {accel_model!r}")
     if not (math.isfinite(pose_sd_deg) and pose_sd_deg > 0):
         raise OlearmError(f"pose_sd_deg must be > 0, got {pose_sd_deg}")
+    if isinstance(ole_degree, bool) or not isinstance(ole_degree, int) or not 1 <= ole_degree <= 9:
+        raise OlearmError(f"ole_degree must be an integer from 1 to 9, got {ole_degree!r}")
     lim = limits or QualityLimits()
     rec = session.recording
     _check_required(session.holds)

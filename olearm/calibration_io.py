@@ -1,21 +1,23 @@
 """Calibration files: versioned JSON for a SubjectCalibration and its quality report.
 
-Format ``olearm-calibration`` version 1, units in the key names::
+Format ``olearm-calibration`` version 2, units in the key names::
 
-    {"format": "olearm-calibration", "version": 1, "side": "right",
+    {"format": "olearm-calibration", "version": 2, "side": "right",
      "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
      "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
-     "carrying_angle_deg": 11.0,
+     "carrying_angle_rad": 0.19198621771937624,
      "ole": {"elbow_flexion": {"radius_m": 0.025, "mm_per_count": 0.02, "zero_count": -12.5,
              "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
      "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
                "R_model_sensor": [[...]]}, ...},
      "report": {...}}
 
-``carrying_angle_deg`` (the model's elbow carrying angle) is optional on reading (0 if
-absent, as in files written before it existed). Floats are written by ``repr`` so a round
-trip is exact. Reading refuses, naming the key and what was expected: other formats or
-versions, missing or unknown keys, wrong types, NaN or infinite numbers, and values the
+``carrying_angle_rad`` is the model's elbow carrying angle. Version 1 files (olearm before
+2026-12-13) are read too: they carried it as an optional ``carrying_angle_deg`` (0 if
+absent), whose conversion back to radians was off by an ulp for some angles. Floats are
+written by ``repr``, so a round trip gives the same values and the same bytes. Reading
+refuses, naming the key and what was expected: other formats or versions, missing, unknown
+or repeated keys, wrong types, NaN, infinite or out-of-range numbers, and values the
 calibration classes reject. Writes are atomic.
 """
 
@@ -47,6 +49,7 @@ from olearm.sensors.ole import OleSensor, ScaleFactorTable
 
 __all__ = [
     "FORMAT",
+    "READ_VERSIONS",
     "VERSION",
     "AccelFitReport",
     "CalibrationFileError",
@@ -61,7 +64,9 @@ __all__ = [
 ]
 
 FORMAT = "olearm-calibration"
-VERSION = 1
+VERSION = 2
+READ_VERSIONS = (1, 2)
+"""File versions this olearm reads (it writes :data:`VERSION`)."""
 
 
 class CalibrationFileError(FormatError, CalibrationError):
@@ -74,7 +79,7 @@ def _floats(a: np.ndarray) -> list[Any]:
 
 
 def calibration_to_dict(cal: SubjectCalibration) -> dict[str, Any]:
-    """The calibration as a JSON-ready dict (format version 1)."""
+    """The calibration as a JSON-ready dict (format version :data:`VERSION`)."""
     ole: dict[str, Any] = {}
     for j, s in cal.ole.items():
         table = None
@@ -105,7 +110,7 @@ def calibration_to_dict(cal: SubjectCalibration) -> dict[str, Any]:
         "side": cal.side,
         "provenance": {str(k): str(v) for k, v in cal.provenance.items()},
         "segment_lengths_m": cal.lengths.as_dict(),
-        "carrying_angle_deg": math.degrees(cal.lengths.carrying_angle),
+        "carrying_angle_rad": cal.lengths.carrying_angle,
         "ole": ole,
         "accel": accel,
     }
@@ -134,9 +139,13 @@ class _Reader:
     def num(self, x: Any, key: str) -> float:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise self.fail(key, f"expected a number, got {json.dumps(x)[:40]}")
-        if not math.isfinite(x):
+        try:
+            v = float(x)
+        except OverflowError:
+            raise self.fail(key, f"number out of range ({len(str(x))} digits)") from None
+        if not math.isfinite(v):
             raise self.fail(key, f"expected a finite number, got {x}")
-        return float(x)
+        return v
 
     def arr(self, x: Any, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
         def conv(v: Any, k: str) -> Any:
@@ -158,16 +167,30 @@ class _Reader:
 
 
 def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibration:
-    """Rebuild a calibration from a parsed version-1 dict; see the module docstring."""
+    """Rebuild a calibration from a parsed version-1 or -2 dict; see the module docstring."""
     rd = _Reader(source)
-    top = ("format", "version", "side", "provenance", "segment_lengths_m", "ole", "accel")
+    top: tuple[str, ...] = (
+        "format",
+        "version",
+        "side",
+        "provenance",
+        "segment_lengths_m",
+        "ole",
+        "accel",
+    )
     if isinstance(d, dict) and d.get("format") != FORMAT:
         raise rd.fail("format", f"expected {FORMAT!r}, got {d.get('format')!r}")
-    if isinstance(d, dict) and d.get("version") != VERSION:
+    version = d.get("version") if isinstance(d, dict) else None
+    if isinstance(d, dict) and (type(version) is not int or version not in READ_VERSIONS):
         raise rd.fail(
-            "version", f"unsupported version {d.get('version')!r} (this olearm reads {VERSION})"
+            "version",
+            f"unsupported version {json.dumps(version)} (this olearm reads "
+            f"{' and '.join(map(str, READ_VERSIONS))})",
         )
-    d = rd.obj(d, "", top, optional=("report", "carrying_angle_deg"))
+    carry_key = "carrying_angle_rad" if version == VERSION else "carrying_angle_deg"
+    if version == VERSION:
+        top = (*top, carry_key)
+    d = rd.obj(d, "", top, optional=("report",) if version == VERSION else ("report", carry_key))
     prov = d["provenance"]
     if not isinstance(prov, dict) or not all(isinstance(v, str) for v in prov.values()):
         raise rd.fail("provenance", "expected an object of strings")
@@ -178,11 +201,11 @@ def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibra
             rd, "segment_lengths_m", SegmentLengths,
             *(rd.num(sl[k], f"segment_lengths_m.{k}") for k in names),
         )  # fmt: skip
-        if "carrying_angle_deg" in d:
-            carry = math.radians(rd.num(d["carrying_angle_deg"], "carrying_angle_deg"))
-            lengths = _build(
-                rd, "carrying_angle_deg", lambda c: replace(lengths, carrying_angle=c), carry
-            )
+        if carry_key in d:
+            carry = rd.num(d[carry_key], carry_key)
+            if carry_key.endswith("_deg"):
+                carry = math.radians(carry)
+            lengths = _build(rd, carry_key, lambda c: replace(lengths, carrying_angle=c), carry)
         ole = {}
         od = rd.obj(d["ole"], "ole", OLE_JOINTS)
         for j in OLE_JOINTS:
@@ -298,8 +321,18 @@ def _read_json(path: str | Path) -> Any:
     def bad_constant(name: str) -> float:
         raise CalibrationFileError(f"{name} is not allowed (numbers must be finite)", source=str(p))
 
+    def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in pairs:
+            if k in out:
+                raise CalibrationFileError(f"key {k!r} appears twice in one object", source=str(p))
+            out[k] = v
+        return out
+
     try:
-        return json.loads(text, parse_constant=bad_constant)
+        return json.loads(text, parse_constant=bad_constant, object_pairs_hook=unique_keys)
+    except RecursionError:
+        raise CalibrationFileError("nested too deeply to be a calibration", source=str(p)) from None
     except json.JSONDecodeError as exc:
         hint = " (file truncated?)" if exc.pos >= len(text.rstrip()) else ""
         raise CalibrationFileError(

@@ -147,6 +147,8 @@ def _suggest(name: str) -> str:
 
 def _float(text: str, source: str, line: int, name: str) -> float:
     try:
+        if "_" in text:  # float() takes Python's 1_000; a CSV number does not have it
+            raise ValueError
         v = float(text)
     except ValueError:
         raise FormatError(f"not a number: {text!r}", source=source, line=line, field=name) from None
@@ -269,7 +271,7 @@ def read_poses(path: str | Path) -> list[PoseHold]:
     except OSError as exc:
         raise FormatError(f"cannot read: {exc.strerror}", source=str(p)) from exc
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a leading byte-order mark (Excel's "CSV UTF-8")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         raise FormatError("not UTF-8 text", source=str(p), line=line) from None

@@ -158,9 +158,16 @@ def test_moving_subject_and_missing_data_are_reported(fitted) -> None:
     _, report = calibrate(_with_holds(session, holds))
     for j in (i, 3):
         assert "moved" in " ".join(report.holds[j].warnings) and not report.holds[j].ok, j
-    late = PoseHold(1e4, 1e4 + 2.0, "arm_hanging")
-    with pytest.raises(CalibrationError, match=rf"hold {len(holds) + 1} \(arm_hanging.*samples"):
-        calibrate(_with_holds(session, [*session.holds, late]))
+    end = float(session.recording.aligned().t[-1])
+    for late in (
+        PoseHold(1e4, 1e4 + 2.0, "arm_hanging"),
+        PoseHold(end - 1.0, end + 100.0, "palm_up"),
+    ):
+        with pytest.raises(
+            CalibrationError,
+            match=rf"hold {len(holds) + 1} \({late.pose}.*not inside the recording",
+        ):
+            calibrate(_with_holds(session, [*session.holds, late]))
 
 
 def test_options_are_validated(fitted) -> None:
@@ -168,6 +175,9 @@ def test_options_are_validated(fitted) -> None:
     for kw in ({"ole_fit": "spline"}, {"accel_model": "full"}, {"pose_sd_deg": 0.0}):
         with pytest.raises(OlearmError):
             calibrate(session, **kw)
+    for degree in (-2, 0, 10, 2.5, True):
+        with pytest.raises(OlearmError, match="ole_degree must be an integer from 1 to 9"):
+            calibrate(session, ole_degree=degree)
 
 
 def test_segment_lengths_from_height_or_measurements() -> None:

@@ -69,19 +69,39 @@ def test_round_trip_is_exact_and_readable(tmp_path: Path, cal: SubjectCalibratio
     assert load_calibration_report(tmp_path / "again.json") is None
 
 
-def test_carrying_angle_round_trips_and_older_files_read_as_zero(
+def test_carrying_angle_round_trips_exactly_and_version_1_files_still_read(
     tmp_path: Path, cal: SubjectCalibration
 ) -> None:
     import dataclasses
 
-    carried = dataclasses.replace(
-        cal, lengths=dataclasses.replace(cal.lengths, carrying_angle=np.deg2rad(11.5))
-    )
-    save_calibration(carried, tmp_path / "c.json")
-    assert json.loads((tmp_path / "c.json").read_text())["carrying_angle_deg"] == 11.5
-    assert load_calibration(tmp_path / "c.json").lengths == carried.lengths
-    old = _edit(tmp_path, carried, _delete("carrying_angle_deg"))
-    assert load_calibration(old).lengths.carrying_angle == 0.0
+    rng = np.random.default_rng(31)
+    for c in [np.deg2rad(11.5), 0.2, *rng.uniform(0.0, np.deg2rad(25.0), 40)]:
+        carried = dataclasses.replace(
+            cal, lengths=dataclasses.replace(cal.lengths, carrying_angle=float(c))
+        )
+        save_calibration(carried, tmp_path / "c.json")
+        assert json.loads((tmp_path / "c.json").read_text())["carrying_angle_rad"] == c
+        back = load_calibration(tmp_path / "c.json")
+        assert back.lengths == carried.lengths
+        save_calibration(back, tmp_path / "again.json")
+        assert (tmp_path / "again.json").read_bytes() == (tmp_path / "c.json").read_bytes()
+
+    def version_1(deg: float | None) -> Any:
+        def f(d: dict) -> None:
+            d["version"] = 1
+            del d["carrying_angle_rad"]
+            if deg is not None:
+                d["carrying_angle_deg"] = deg
+
+        return f
+
+    v1 = _edit(tmp_path, cal, version_1(11.5))
+    assert load_calibration(v1).lengths.carrying_angle == pytest.approx(np.deg2rad(11.5), 1e-15)
+    assert load_calibration(_edit(tmp_path, cal, version_1(None))).lengths.carrying_angle == 0.0
+    with pytest.raises(CalibrationFileError, match=r"carrying_angle_rad.*missing key"):
+        load_calibration(_edit(tmp_path, cal, _delete("carrying_angle_rad")))
+    with pytest.raises(CalibrationFileError, match=r"unknown key.*carrying_angle_deg"):
+        load_calibration(_edit(tmp_path, cal, _set("carrying_angle_deg", 11.5)))
 
 
 def test_nominal_calibration_without_tables_round_trips(tmp_path: Path) -> None:
@@ -122,7 +142,15 @@ def _set(path: str, value: Any) -> Any:
 @pytest.mark.parametrize(
     ("change", "words"),
     [
-        (_set("version", 2), ["version", "unsupported version 2", "reads 1"]),
+        (_set("version", 3), ["version", "unsupported version 3", "reads 1 and 2"]),
+        (_set("version", True), ["version", "unsupported version true"]),
+        (_set("version", 2.0), ["version", "unsupported version 2.0"]),
+        (_set("ole.elbow_flexion.zero_count", 10**400), ["zero_count", "out of range"]),
+        (_set("accel.hand_sensor.bias_g", [0, 0, -(10**400)]), ["bias_g[2]", "out of range"]),
+        (
+            _set("accel.hand_sensor.misalignment", [[1, 0, 0], [1, 0, 0], [0, 0, 1]]),
+            ["accel.hand_sensor", "singular"],
+        ),
         (_set("format", "olearm-recording"), ["format", "olearm-calibration"]),
         (_delete("ole.elbow_flexion.radius_m"), ["ole.elbow_flexion.radius_m", "missing key"]),
         (_delete("accel.hand_sensor"), ["accel.hand_sensor", "missing key"]),
@@ -139,8 +167,8 @@ def _set(path: str, value: Any) -> Any:
         (_set("side", "up"), ["side", "'right' or 'left'"]),
         (_set("segment_lengths_m.forearm", 260), ["forearm", "metres"]),
         (_set("provenance", ["x"]), ["provenance", "object of strings"]),
-        (_set("carrying_angle_deg", 60.0), ["carrying_angle_deg", "plausible range"]),
-        (_set("carrying_angle_deg", "12"), ["carrying_angle_deg", "number"]),
+        (_set("carrying_angle_rad", 1.05), ["carrying_angle_rad", "plausible range"]),
+        (_set("carrying_angle_rad", "0.2"), ["carrying_angle_rad", "number"]),
     ],
 )
 def test_bad_content_is_refused_naming_the_key(
@@ -182,6 +210,12 @@ def test_nan_corrupt_truncated_and_empty_files_are_refused(
         load_calibration(p)
     with pytest.raises(CalibrationFileError, match="cannot read"):
         load_calibration(tmp_path / "missing.json")
+    p.write_text(text.replace('"side": ', '"side": "left", "side": ', 1))
+    with pytest.raises(CalibrationFileError, match="'side' appears twice"):
+        load_calibration(p)
+    p.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(CalibrationFileError, match="nested too deeply"):
+        load_calibration(p)
 
 
 def test_failed_save_leaves_the_old_file_intact(

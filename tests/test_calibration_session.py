@@ -88,6 +88,7 @@ def test_parse_good_file_merges_readings_of_one_hold() -> None:
             ["second"],
         ),
         ("0,2\n", 2, ["3 or 5 fields"]),
+        ("1_000,1002,palm_up,,\n", 2, ["t_start", "not a number"]),
     ],
 )
 def test_parse_errors_name_line_and_problem(body: str, line: int, words: list[str]) -> None:
@@ -106,6 +107,12 @@ def test_header_is_required() -> None:
     with pytest.raises(FormatError, match="no header") as exc:
         parse_poses("# only a comment\n")
     assert exc.value.line is not None
+
+
+def test_read_poses_accepts_a_byte_order_mark(tmp_path: Path) -> None:
+    p = tmp_path / "p.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + HEADER.encode() + b"0,2,palm_up,,\n")
+    assert [h.pose for h in read_poses(p)] == ["palm_up"]
 
 
 def test_read_poses_refuses_non_utf8_with_line(tmp_path: Path) -> None:

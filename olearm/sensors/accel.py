@@ -14,7 +14,7 @@ import numpy as np
 
 from olearm.errors import OlearmError, ShapeError
 
-__all__ = ["STANDARD_GRAVITY", "AccelErrors", "AccelSpec", "pitch_roll"]
+__all__ = ["MAX_GAIN_CONDITION", "STANDARD_GRAVITY", "AccelErrors", "AccelSpec", "pitch_roll"]
 
 STANDARD_GRAVITY = 9.80665
 """Standard gravity [m/s² per g]."""
@@ -57,6 +57,10 @@ class AccelSpec:
         return (c <= self.min_count) | (c >= self.max_count)
 
 
+MAX_GAIN_CONDITION = 1e3
+"""Largest condition number of a cross-axis matrix M that is accepted (real parts: ~1.02)."""
+
+
 @dataclass(frozen=True)
 class AccelErrors:
     """Deterministic accelerometer errors: reading = scale · M · f + bias (all in g).
@@ -81,6 +85,12 @@ class AccelErrors:
             object.__setattr__(self, name, arr)
         if np.any(self.scale <= 0):
             raise OlearmError("accelerometer scale factors must be positive")
+        cond = np.linalg.cond(self.misalignment)
+        if not cond < MAX_GAIN_CONDITION:
+            raise OlearmError(
+                f"accelerometer misalignment matrix is singular or nearly so (condition number "
+                f"{cond:.3g} >= {MAX_GAIN_CONDITION:g}): readings could not be inverted"
+            )
 
     @property
     def gain(self) -> np.ndarray:
