@@ -16,7 +16,7 @@ import numpy as np
 
 from olearm.anthropometry import SegmentLengths
 from olearm.arm_urdf import OLE_JOINTS, SENSOR_FRAMES
-from olearm.errors import OlearmError, UnknownNameError
+from olearm.errors import OlearmError, ShapeError, UnknownNameError
 from olearm.recording import AlignedSamples, DeviceConstants, Recording
 from olearm.sensors.accel import STANDARD_GRAVITY, AccelErrors
 from olearm.sensors.ole import OleSensor
@@ -91,6 +91,21 @@ class Measurements:
     f_sensor: np.ndarray
     accel_saturated: np.ndarray
     present: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, float)
+        if t.ndim != 1:
+            raise ShapeError("Measurements.t", "(m,)", t.shape)
+        m = t.size
+        for name, shape in (
+            ("ole_angle", (m, 3)),
+            ("f_sensor", (m, 3, 3)),
+            ("accel_saturated", (m, 3)),
+            ("present", (m, 3)),
+        ):
+            a = np.asarray(getattr(self, name))
+            if a.shape != shape:
+                raise ShapeError(f"Measurements.{name}", str(shape), a.shape)
 
 
 @dataclass(frozen=True)

@@ -138,19 +138,20 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from olearm.estimation.track import track
     from olearm.recording import read_recording
 
+    out = Path(args.output)
+    for target in (out, *((Path(args.mot),) if args.mot else ())):
+        if target.is_dir():
+            raise OlearmError(f"output {target} is a directory; give a file name")
+        if target.exists() and target.resolve() == Path(args.recording).resolve():
+            raise OlearmError(f"output {target} is the input recording; give another name")
     rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
     cal = _load_calibration(args.calibration)
     steps = rec.aligned().t.size
     if args.view:
-        from olearm.calibration import SubjectCalibration
-        from olearm.estimation.track import track_measurements
-        from olearm.model import ArmModel
+        from olearm.estimation.track import prepare, track_measurements
         from olearm.viz import LiveViewer
 
-        c = cal or SubjectCalibration.nominal(side=rec.meta.side, device=rec.meta.device)
-        assert isinstance(c, SubjectCalibration)
-        arm = ArmModel.default(c.side, lengths=c.lengths)
-        meas = c.apply(rec)
+        arm, meas = prepare(rec, calibration=cal)
         with LiveViewer(arm, pace=True) as viewer:
             print(f"viewer: {viewer.url}")
             est = track_measurements(meas, arm, args.method, on_step=viewer.step_callback(meas.t))
@@ -161,13 +162,13 @@ def _cmd_track(args: argparse.Namespace) -> int:
             method=args.method,
             progress=steps > 2000 and not args.quiet,
         )
-    out = Path(args.output)
     est.to_csv(out)
     msg = f"wrote {out}: {est.t.size} steps, method {args.method}"
     if args.mot:
         est.to_mot(args.mot)
         msg += f", and {args.mot}"
-    gated = {k: v for k, v in est.counts.items() if k.startswith(("gated", "saturated")) and v}
+    kinds = ("gated", "saturated", "implausible")
+    gated = {k: v for k, v in est.counts.items() if k.startswith(kinds) and v}
     if gated:
         msg += f"; {gated}"
     print(msg)

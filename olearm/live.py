@@ -202,12 +202,12 @@ class LiveTracker:
             ole[j] = float(self.cal.ole[OLE_JOINTS[j]].counts_to_angle(enc, warn=False))
             counts = np.asarray(xyz, float)
             f[j] = self.cal.accel[SENSOR_FRAMES[j]].counts_to_model_frame(counts, spec.counts_per_g)
-            mask[j] = np.isfinite(ole[j])
             mask[3 + j] = not bool(np.any(spec.saturated(np.asarray(xyz))))
         tr, win = self.tracker, self._window
+        mask[:3] = tr.plausible_ole(ole)
         shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
         if not tr.started:
-            tr.start(ole, f)
+            tr.start(ole, f, mask)
         else:
             for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline,
                 tr.predict()  # an update without sensor rows (the neutral prior when due)

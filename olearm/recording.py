@@ -55,8 +55,13 @@ HEADER = ("t", "type", "location", "node", "encoder", "x", "y", "z")
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write text to path atomically (temporary file in the same folder, then rename)."""
+    """Write text to path atomically (temporary file in the same folder, then rename).
+
+    Missing parent directories are created; a path that is a directory is refused.
+    """
     p = Path(path)
+    if p.is_dir():
+        raise OlearmError(f"cannot write {p}: it is a directory")
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     umask = os.umask(0)

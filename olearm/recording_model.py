@@ -217,6 +217,16 @@ class Recording:
         pres = np.ones((m, 3), bool) if present is None else np.asarray(present, bool)
         if pres.shape != (m, 3):
             raise ShapeError("present", f"({m}, 3)", pres.shape)
+        for name, arr in (("encoder", enc), ("accel", acc)):
+            bad = ~np.isfinite(np.asarray(arr, float))
+            bad = bad.reshape(m, 3, -1).any(axis=2) & pres
+            if bad.any():
+                i, k = np.argwhere(bad)[0]
+                node = list(NODES)[k]
+                raise OlearmError(
+                    f"{name} counts of node {node} ({NODES[node]}) at sample {i} are not finite "
+                    "(mark a missing reply absent with `present` instead)"
+                )
         streams = {}
         for k, node in enumerate(NODES):
             sel = pres[:, k]

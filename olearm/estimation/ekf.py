@@ -24,7 +24,15 @@ from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.start import initial_fit
 from olearm.model import ArmModel
 
-__all__ = ["EkfConfig", "EkfTracker", "FilterRun", "StepResult", "measurement_masks", "run_ekf"]
+__all__ = [
+    "OLE_PLAUSIBLE_MARGIN_DEG",
+    "EkfConfig",
+    "EkfTracker",
+    "FilterRun",
+    "StepResult",
+    "measurement_masks",
+    "run_ekf",
+]
 
 
 @dataclass
@@ -40,6 +48,7 @@ class FilterRun:
         dof: sensor rows used per step (n,).
         rejected: rejected blocks per step (n, 6): 3 OLE then 3 modules.
         saturated_skipped: module samples not used because saturated (3,).
+        implausible_ole: OLE samples not used because impossible for the joint (3,).
         x_prior, P_prior, P_post, F: kept for the smoother when requested.
         info: time step, first step.
     """
@@ -52,6 +61,7 @@ class FilterRun:
     dof: np.ndarray
     rejected: np.ndarray
     saturated_skipped: np.ndarray
+    implausible_ole: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
     x_prior: np.ndarray | None = None
     P_prior: np.ndarray | None = None
     P_post: np.ndarray | None = None
@@ -95,6 +105,9 @@ def _naive_update(
             nis = float(y[um] @ np.linalg.solve(S[np.ix_(um, um)], y[um]))
     return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y)
 
+
+OLE_PLAUSIBLE_MARGIN_DEG = 30.0
+"""An OLE angle further than this beyond its joint's limits is a fault, not used [deg]."""
 
 _BITS = 1 << np.arange(6)
 _NO_REJECTS = np.zeros(6, bool)
@@ -155,6 +168,9 @@ class EkfTracker:
         self._layouts: dict[int, Layout] = {}
         self._streak = np.zeros(6, np.int64)
         self._streaking = False
+        margin = np.deg2rad(OLE_PLAUSIBLE_MARGIN_DEG)
+        self._ole_lo = arm.lower[self.fm.ole_idx] - margin
+        self._ole_hi = arm.upper[self.fm.ole_idx] + margin
 
     def warm_up(self) -> None:
         """Load the compiled kernels now (the first call otherwise costs ~0.2 s: a live
@@ -181,15 +197,30 @@ class EkfTracker:
         """Current state covariance (nx, nx)."""
         return self.kf.P
 
-    def start(self, ole: np.ndarray, f: np.ndarray) -> None:
+    def plausible_ole(self, ole: np.ndarray) -> np.ndarray:
+        """Which OLE angles [rad] (..., 3) a joint could have: within its limits widened by
+        :data:`OLE_PLAUSIBLE_MARGIN_DEG` (False for NaN). A reading beyond is a fault (a
+        stuck or wrapped encoder, a slipped wire), not motion, and is never used."""
+        a = np.asarray(ole, float)
+        return np.asarray((a >= self._ole_lo) & (a <= self._ole_hi))
+
+    def start(self, ole: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Initialise from a first sample by a static fit.
 
         Args:
             ole: OLE angles [rad] (3,), NaN where absent.
             f: specific forces [m/s²] (3, 3), NaN where absent.
+            mask: usable blocks (6,) bool (3 OLE, 3 modules), e.g. False for a saturated
+                module; all finite ones if None. Implausible OLE angles are never used.
         """
         nq = self.arm.nq
-        q0, P_q = initial_fit(self.fm, np.asarray(ole, float), np.asarray(f, float), self.arm)
+        ole = np.array(ole, float)
+        f = np.array(f, float)
+        if mask is not None:
+            ole[~np.asarray(mask[:3], bool)] = np.nan
+            f[~np.asarray(mask[3:], bool)] = np.nan
+        ole[~self.plausible_ole(ole)] = np.nan
+        q0, P_q = initial_fit(self.fm, ole, f, self.arm)
         self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - nq)])[:, None]
         P0 = np.diag(self.fm.P0_diag)
         P0[:nq, :nq] += P_q  # init_sd_q on top of what the first sample leaves open
@@ -267,10 +298,12 @@ class EkfTracker:
         return StepResult(xs, res.innovation, idx[: lay.n_meas], nis, res.dof, rej)
 
 
-def measurement_masks(meas: Measurements) -> np.ndarray:
-    """Usable blocks per step (n, 6): OLE present and finite; module present, finite and
-    not saturated."""
+def measurement_masks(meas: Measurements, tracker: EkfTracker | None = None) -> np.ndarray:
+    """Usable blocks per step (n, 6): OLE present and finite (and plausible for the
+    tracker's arm, if given); module present, finite and not saturated."""
     ole_ok = np.isfinite(meas.ole_angle) & meas.present
+    if tracker is not None:
+        ole_ok &= tracker.plausible_ole(meas.ole_angle)
     acc_ok = np.all(np.isfinite(meas.f_sensor), axis=2) & meas.present & ~meas.accel_saturated
     return np.concatenate([ole_ok, acc_ok], axis=1)
 
@@ -304,15 +337,19 @@ def run_ekf(
     n = t.size
     if n < 2:
         raise OlearmError("need at least two samples to track")
+    if not np.all(np.isfinite(t)):
+        raise OlearmError("measurement times must be finite")
     dts = np.diff(t)
-    dt = float(np.median(dts))
-    if dt <= 0 or np.any(np.abs(dts - dt) > 1e-6 * dt + 1e-9):
+    dt = float(t[-1] - t[0]) / (n - 1)  # the mean spacing: exact to ~eps·|t|/n
+    tol = 1e-6 * dt + 8 * np.finfo(float).eps * float(np.max(np.abs(t)))  # epoch clocks too
+    if dt <= 0 or np.any(np.abs(dts - dt) > tol):
         raise OlearmError("measurements must be on a uniform time grid (use Recording.aligned)")
     tracker = EkfTracker(arm, cfg, dt, naive=naive)
     nx = tracker.fm.nx
-    present_any = meas.present.any(axis=1)
-    first = int(np.argmax(present_any)) if present_any.any() else 0
-    tracker.start(meas.ole_angle[first], meas.f_sensor[first])
+    masks = measurement_masks(meas, tracker)
+    usable = masks.any(axis=1)
+    first = int(np.argmax(usable)) if usable.any() else 0
+    tracker.start(meas.ole_angle[first], meas.f_sensor[first], masks[first])
     X = np.empty((n, nx))
     SD = np.empty((n, nx))
     innov = np.full((n, 12), np.nan)
@@ -323,8 +360,10 @@ def run_ekf(
         Xp = np.empty((n, nx))
         Pp = np.empty((n, nx, nx))
         Pu = np.empty((n, nx, nx))
-    masks = measurement_masks(meas)
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
+    implausible = np.sum(
+        meas.present & np.isfinite(meas.ole_angle) & ~tracker.plausible_ole(meas.ole_angle), axis=0
+    ).astype(np.int64)
     ole_z = meas.ole_angle
     f_z = meas.f_sensor.reshape(n, 9)
     kf = tracker.kf
@@ -346,7 +385,7 @@ def run_ekf(
         if on_step is not None:
             on_step(i, res.x)
     np.sqrt(SD, out=SD)
-    run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped)
+    run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible)
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F
     run.info = {"dt": dt, "first_step": float(first)}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from olearm.errors import OlearmError, UnknownNameError
+from olearm.errors import OlearmError, ShapeError, UnknownNameError
 from olearm.recording import atomic_write_text
 
 __all__ = ["Estimate"]
@@ -26,9 +26,10 @@ class Estimate:
         joint_names: joint names.
         method: "ekf", "smoother", "paper", ...
         nis: normalised innovation squared per step (n,) (NaN if not applicable).
-        dof: measurement rows per step (n,).
-        innovation: innovations (n, 12) [OLE rad (3), accel m/s² (9)].
-        rejected: gated blocks per step (n, 6).
+        dof: measurement rows per step (n,) (0 if not applicable).
+        innovation: innovations (n, 12) [OLE rad (3), accel m/s² (9)] (NaN if not
+            applicable).
+        rejected: gated blocks per step (n, 6) (False if not applicable).
         counts: summary counts (gated blocks per sensor, saturated samples, ...).
     """
 
@@ -43,6 +44,21 @@ class Estimate:
     innovation: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
     rejected: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), bool))
     counts: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.t).shape[0]
+        fill = {  # a method without a filter (the paper's) gets the documented "none"
+            "nis": (np.full(n, np.nan), (n,)),
+            "dof": (np.zeros(n, np.int64), (n,)),
+            "innovation": (np.full((n, 12), np.nan), (n, 12)),
+            "rejected": (np.zeros((n, 6), bool), (n, 6)),
+        }
+        for name, (empty, shape) in fill.items():
+            a = np.asarray(getattr(self, name))
+            if a.size == 0 and n:
+                object.__setattr__(self, name, empty)
+            elif a.shape != shape:
+                raise ShapeError(f"Estimate.{name}", str(shape), a.shape)
 
     @property
     def q_deg(self) -> np.ndarray:

@@ -32,7 +32,11 @@ from olearm.estimation.kalman import constant_acceleration, singer
 from olearm.estimation.measurement import SensorModel
 from olearm.model import ArmModel
 
-__all__ = ["EkfConfig", "FilterModel", "Layout"]
+__all__ = ["PROCESS_MODELS", "EkfConfig", "FilterModel", "Layout"]
+
+
+PROCESS_MODELS = ("singer", "white_jerk")
+"""Process models of the joint motion (see :class:`EkfConfig`)."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,37 @@ class EkfConfig:
     init_sd_a: float = 5.0
     fixed_lag_s: float = 0.1
 
+    def __post_init__(self) -> None:
+        if self.process not in PROCESS_MODELS:
+            raise UnknownNameError("process model", self.process, list(PROCESS_MODELS))
+        for name in ("accel_sd_joint", "jerk_psd", "ole_sd_rad", "accel_sd", "accel_tau_s",
+                     "sta_tau_s", "root_accel_tau_s", "prior_sd_frac", "prior_window_s",
+                     "init_sd_q", "init_sd_v", "init_sd_a"):  # fmt: skip
+            _check_values(name, getattr(self, name), zero_ok=False)
+        for name in ("sta_sd_deg", "root_accel_sd", "fixed_lag_s"):
+            _check_values(name, getattr(self, name), zero_ok=True)
+        if np.size(self.ole_sd_rad) not in (1, 3):
+            raise OlearmError(f"ole_sd_rad must be one value or 3, got {np.size(self.ole_sd_rad)}")
+        for name in ("prior_every", "max_rejects"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise OlearmError(f"EkfConfig.{name} must be an integer >= 1, got {v!r}")
+        if not 0.0 < self.gate_prob < 1.0:  # also refuses NaN
+            raise OlearmError(
+                f"EkfConfig.gate_prob must be a probability in (0, 1), got {self.gate_prob!r}"
+            )
+
+
+def _check_values(name: str, value: object, zero_ok: bool) -> None:
+    try:
+        a = np.asarray(value, float)
+    except (TypeError, ValueError):
+        raise OlearmError(f"EkfConfig.{name} must be a number, got {value!r}") from None
+    ok = np.isfinite(a) & ((a >= 0) if zero_ok else (a > 0))
+    if a.ndim > 1 or a.size == 0 or not ok.all():
+        bound = ">= 0" if zero_ok else "> 0"
+        raise OlearmError(f"EkfConfig.{name} must be finite and {bound}, got {value!r}")
+
 
 class FilterModel:
     """Process and measurement model of the arm EKF at a fixed time step."""
@@ -98,14 +133,15 @@ class FilterModel:
         self.i_root = slice(3 * nq + 9, 3 * nq + 12)
         self.sm = SensorModel(arm)
         self.ole_idx = np.array([arm.joint_index(j) for j in OLE_JOINTS])
+        for name in ("accel_sd_joint", "jerk_psd"):
+            if np.size(getattr(cfg, name)) not in (1, nq):
+                raise OlearmError(f"EkfConfig.{name} must be one value or {nq} (one per joint)")
         if cfg.process == "singer":
             sd = np.broadcast_to(np.asarray(cfg.accel_sd_joint, float), (nq,))
             F_ca, Q_ca = singer(nq, dt, cfg.accel_tau_s, sd)
-        elif cfg.process == "white_jerk":
+        else:
             jerk = np.broadcast_to(np.asarray(cfg.jerk_psd, float), (nq,))
             F_ca, Q_ca = constant_acceleration(nq, dt, jerk)
-        else:
-            raise UnknownNameError("process model", cfg.process, ["singer", "white_jerk"])
         sta_var = np.deg2rad(cfg.sta_sd_deg) ** 2
         phi = np.exp(-dt / cfg.sta_tau_s) if cfg.sta_sd_deg > 0 else 0.0
         self.F = np.zeros((self.nx, self.nx))
@@ -127,10 +163,6 @@ class FilterModel:
         half = (arm.upper - arm.lower) / 2
         self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
         self.prior_sd = cfg.prior_sd_frac * half
-        if not (np.isfinite(cfg.fixed_lag_s) and cfg.fixed_lag_s >= 0):
-            raise OlearmError(f"fixed_lag_s must be >= 0 s, got {cfg.fixed_lag_s}")
-        if cfg.prior_every < 1:
-            raise OlearmError(f"prior_every must be >= 1, got {cfg.prior_every}")
         self.prior_every = int(cfg.prior_every)
         prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / (dt * cfg.prior_every))
         self.R = np.concatenate(

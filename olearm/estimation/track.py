@@ -16,9 +16,12 @@ from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
 from olearm.model import ArmModel
 from olearm.recording import Recording
 
-__all__ = ["METHODS", "track", "track_measurements"]
+__all__ = ["MAX_DUPLICATE_FRACTION", "METHODS", "prepare", "track", "track_measurements"]
 
 METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
+MAX_DUPLICATE_FRACTION = 0.01
+"""More replies than this fraction landing on an already filled polling cycle (a wrong
+``rate_hz``) make :func:`track` refuse the recording rather than drop them."""
 
 
 def _counts(run: FilterRun) -> dict[str, int]:
@@ -33,6 +36,8 @@ def _counts(run: FilterRun) -> dict[str, int]:
     c = {f"gated_{n}": int(v) for n, v in zip(names, run.rejected.sum(axis=0), strict=True)}
     for n, v in zip(("upper_arm", "forearm", "hand"), run.saturated_skipped, strict=True):
         c[f"saturated_{n}"] = int(v)
+    for n, v in zip(names[:3], run.implausible_ole, strict=True):
+        c[f"implausible_{n}"] = int(v)
     c["steps"] = int(run.t.size)
     return c
 
@@ -85,6 +90,39 @@ def track_measurements(
     )
 
 
+def prepare(
+    recording: Recording,
+    arm: ArmModel | None = None,
+    calibration: SubjectCalibration | None = None,
+) -> tuple[ArmModel, Measurements]:
+    """The checks and calibration :func:`track` applies before tracking: the arm model
+    (default: the calibration's side and lengths) and the calibrated measurements.
+
+    Raises:
+        OlearmError: not a recording, an empty one, or a model of the other arm.
+    """
+    if not isinstance(recording, Recording):
+        raise OlearmError(f"track() needs a Recording, got {type(recording).__name__}")
+    if calibration is None:
+        calibration = SubjectCalibration.nominal(
+            side=recording.meta.side, device=recording.meta.device
+        )
+    if arm is None:
+        arm = ArmModel.default(calibration.side, lengths=calibration.lengths)
+    if arm.side and arm.side != recording.meta.side:
+        raise OlearmError(f"recording is of the {recording.meta.side} arm, the model is {arm.side}")
+    if len(recording) == 0:
+        raise OlearmError("recording is empty: no replies from any node")
+    al = recording.aligned()
+    if al.duplicates > max(MAX_DUPLICATE_FRACTION * len(recording), 2):
+        raise OlearmError(
+            f"{al.duplicates} of {len(recording)} replies fall on polling cycles another reply "
+            f"of the same node already filled: is the recording's rate_hz "
+            f"({recording.meta.rate_hz:g} Hz) its real polling rate?"
+        )
+    return arm, calibration.apply(al, recording.meta.device)
+
+
 def track(
     recording: Recording,
     arm: ArmModel | None = None,
@@ -110,19 +148,7 @@ def track(
     Returns:
         The estimate.
     """
-    if not isinstance(recording, Recording):
-        raise OlearmError(f"track() needs a Recording, got {type(recording).__name__}")
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
-    if calibration is None:
-        calibration = SubjectCalibration.nominal(
-            side=recording.meta.side, device=recording.meta.device
-        )
-    if arm is None:
-        arm = ArmModel.default(calibration.side, lengths=calibration.lengths)
-    if arm.side and arm.side != recording.meta.side:
-        raise OlearmError(f"recording is of the {recording.meta.side} arm, the model is {arm.side}")
-    if len(recording) == 0:
-        raise OlearmError("recording is empty: no replies from any node")
-    meas = calibration.apply(recording)
+    arm, meas = prepare(recording, arm, calibration)
     return track_measurements(meas, arm, method, config, progress=progress)
