@@ -116,6 +116,8 @@ class LiveTracker:
         self.replies = 0
         self.cycles = 0
         self.late_dropped = 0
+        self.restarts = 0
+        self._silent = 0
 
     def feed(
         self, t: float, node: int, encoder: int, xyz: tuple[int, int, int], seq: int | None = None
@@ -206,6 +208,7 @@ class LiveTracker:
         tr, win = self.tracker, self._window
         mask[:3] = tr.plausible_ole(ole)
         shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
+        restart = False
         if not tr.started:
             tr.start(ole, f, mask)
         else:
@@ -213,9 +216,16 @@ class LiveTracker:
                 tr.predict()  # an update without sensor rows (the neutral prior when due)
                 x_prior, P_prior = tr.x.copy(), tr.P
                 tr.update(_NO_OLE, _NO_F9, _NO_MASK)
+                self._silent += 1
                 if win is not None:
                     shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
-            tr.predict()
+            restart = bool(mask.any()) and self._silent >= tr.restart_steps
+            if restart:  # as offline: after a long silence, start afresh from this sample
+                tr.start(ole, f, mask)
+                self.restarts += 1
+            else:
+                tr.predict()
+        self._silent = 0 if mask.any() else self._silent + 1
         x_prior, P_prior = (tr.x.copy(), tr.P) if win is not None else (tr.x, tr.P)
         res = tr.update(ole, f.ravel(), mask)
         tag = (k, len(replies), max(v[0] for v in replies.values()))
@@ -223,7 +233,7 @@ class LiveTracker:
         self.cycles += 1
         if win is None:
             return [self._estimate(tag, res.x, tr.P)]
-        shown += win.push(x_prior, P_prior, res.x, tr.P, tag)
+        shown += win.push(x_prior, P_prior, res.x, tr.P, tag, restart)
         return [self._estimate(*e) for e in shown]
 
     def feed_rows(
@@ -385,6 +395,7 @@ def run_live(
         "cycles": live.cycles,
         "replies": live.replies,
         "late_dropped": live.late_dropped,
+        "restarts": live.restarts,
         "latency_ms_receipt_to_estimate": pct(lat_host),
         "latency_ms_node_sample_to_estimate": pct(lat_node),
         "link": stats,

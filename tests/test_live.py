@@ -22,52 +22,59 @@ def sim():  # type: ignore[no-untyped-def]
     return simulate_trajectory(paper_protocol(0, 0), seed=31)
 
 
-def test_live_tracker_equals_offline_filter(sim) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("gap", [(300, 301), (300, 450)])
+def test_live_tracker_equals_offline_filter(sim, gap: tuple[int, int]) -> None:  # type: ignore[no-untyped-def]
+    """Also across cycles nobody answered: one (predicted through, as offline) or 1.5 s of
+    them (then both restart from the first sample after the gap; the live tracker is told
+    to wait for every node, or it would restart from the first node to come back)."""
     cal = sim.truth.calibration
     arm = ArmModel.default(lengths=cal.lengths)
     rate = sim.recording.meta.rate_hz
-    live = LiveTracker(cal, rate, arm=arm)
+    live = LiveTracker(cal, rate, arm=arm, dead_after_cycles=10**6)  # wait for every node
     t0 = sim.recording.rows()[0][0]
-    silent = 300  # every reply of this cycle lost: predicted through, as offline
     rows = [
         (r[0], r[2], r[3], r[4], r[5], r[6], r[7])
         for r in sim.recording.rows()
-        if round((r[0] - t0) * rate) != silent
+        if not gap[0] <= round((r[0] - t0) * rate) < gap[1]
     ]
     ests = live.feed_rows(rows) + live.flush()
     meas = cal.apply(sim.recording)
-    meas.present[silent] = False
+    meas.present[gap[0] : gap[1]] = False
     offline = run_ekf(meas, arm)
-    keep = np.arange(offline.t.size) != silent
+    keep = (np.arange(offline.t.size) < gap[0]) | (np.arange(offline.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     q_live = np.array([e.q for e in ests])
     np.testing.assert_allclose(q_live, offline.x[keep, :7], atol=1e-9)
     assert live.late_dropped == 0
+    long_gap = gap[1] - gap[0] >= 100
+    assert live.restarts == int(long_gap)
+    np.testing.assert_array_equal(np.flatnonzero(offline.restarted), [gap[1]] if long_gap else [])
 
 
-def test_live_fixed_lag_equals_offline_fixed_lag(sim) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("gap", [(200, 201), (200, 350)])
+def test_live_fixed_lag_equals_offline_fixed_lag(sim, gap: tuple[int, int]) -> None:  # type: ignore[no-untyped-def]
     """lag_s = 0.1: each cycle shown 10 cycles late, smoothed over them, exactly as the
-    offline fixed-lag smoother does it, also across a cycle nobody answered."""
+    offline fixed-lag smoother does it, also across a cycle nobody answered and across a
+    1.5 s silence (a restart: nothing is smoothed back across it)."""
     cal = sim.truth.calibration
     arm = ArmModel.default(lengths=cal.lengths)
     rate = sim.recording.meta.rate_hz
-    live = LiveTracker(cal, rate, arm=arm, lag_s=0.1)
+    live = LiveTracker(cal, rate, arm=arm, lag_s=0.1, dead_after_cycles=10**6)
     assert live.lag_steps == 10
     t0 = sim.recording.rows()[0][0]
-    silent = 200  # every reply of this cycle lost
     rows = [
         (r[0], r[2], r[3], r[4], r[5], r[6], r[7])
         for r in sim.recording.rows()
-        if round((r[0] - t0) * rate) != silent
+        if not gap[0] <= round((r[0] - t0) * rate) < gap[1]
     ]
-    ests = live.feed_rows(rows[:3000])
+    ests = live.feed_rows(rows[:2000])
     assert len(ests) == live.cycles - 10  # the newest 10 wait for their lag
-    ests += live.feed_rows(rows[3000:]) + live.flush()
+    ests += live.feed_rows(rows[2000:]) + live.flush()
     meas = cal.apply(sim.recording)
-    meas.present[silent] = False
+    meas.present[gap[0] : gap[1]] = False
     run = run_ekf(meas, arm, keep_covariances=True)
     x_lag, sd_lag = fixed_lag_smooth(run, 10, arm.lower, arm.upper)
-    keep = np.arange(run.t.size) != silent
+    keep = (np.arange(run.t.size) < gap[0]) | (np.arange(run.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     np.testing.assert_allclose([e.q for e in ests], x_lag[keep, :7], atol=1e-9)
     np.testing.assert_allclose([e.q_sd for e in ests], sd_lag[keep, :7], rtol=1e-6)

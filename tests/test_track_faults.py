@@ -13,6 +13,8 @@ import pytest
 from olearm import OlearmError
 from olearm.cli import main
 from olearm.estimation import EkfConfig, track, track_measurements
+from olearm.estimation.ekf import run_ekf
+from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
 from olearm.model import ArmModel
 from olearm.recording import Recording, write_recording
 from olearm.simulate import simulate_trajectory
@@ -162,3 +164,39 @@ def test_track_cli_refuses_bad_outputs_and_checks_the_arm_when_viewing(
     args = ["track", str(rec), "-o", str(out), "--calibration", str(left), "--quiet"]
     assert main([*args, "--view"]) == 2  # refused before any viewer starts
     assert "model is left" in capsys.readouterr().err and not out.exists()
+
+
+def test_after_a_long_silence_the_filter_restarts_and_recovers(sim) -> None:  # type: ignore[no-untyped-def]
+    """3 s with no reply at all, mid-motion: continuing from a state the neutral prior has
+    pulled to the middle recovers slowly; restarting by the static fit at once."""
+    cal = sim.truth.calibration
+    meas = cal.apply(sim.recording)
+    meas.present[300:600] = False
+    arm = ArmModel.default(lengths=cal.lengths)
+    after = slice(600, 700)
+    truth = sim.truth.traj.q[: meas.t.size]
+
+    def err(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.rad2deg(x[after, :7] - truth[after]) ** 2, axis=0)).mean())
+
+    cont = run_ekf(meas, arm, EkfConfig(restart_after_s=np.inf))
+    run = run_ekf(meas, arm, keep_covariances=True)
+    np.testing.assert_array_equal(np.flatnonzero(run.restarted), [600])
+    assert not cont.restarted.any()
+    assert err(run.x) < 5.0 < err(cont.x), (err(run.x), err(cont.x))
+    xs, _ = rts_smooth(run, arm.lower, arm.upper)
+    assert err(xs) < 5.0
+    head = dataclasses.replace(
+        meas,
+        **{
+            f: getattr(meas, f)[:600]
+            for f in ("t", "ole_angle", "f_sensor", "accel_saturated", "present")
+        },
+    )
+    xs_head, _ = rts_smooth(run_ekf(head, arm, keep_covariances=True), arm.lower, arm.upper)
+    np.testing.assert_allclose(xs[:600], xs_head, atol=1e-9)  # nothing flows back across
+    x_lag, _ = fixed_lag_smooth(run, 10, arm.lower, arm.upper)
+    x_lag_head, _ = fixed_lag_smooth(
+        run_ekf(head, arm, keep_covariances=True), 10, arm.lower, arm.upper
+    )
+    np.testing.assert_allclose(x_lag[:600], x_lag_head, atol=1e-9)

@@ -49,6 +49,7 @@ class FilterRun:
         rejected: rejected blocks per step (n, 6): 3 OLE then 3 modules.
         saturated_skipped: module samples not used because saturated (3,).
         implausible_ole: OLE samples not used because impossible for the joint (3,).
+        restarted: steps at which the filter restarted after a long silence (n,) bool.
         x_prior, P_prior, P_post, F: kept for the smoother when requested.
         info: time step, first step.
     """
@@ -62,6 +63,7 @@ class FilterRun:
     rejected: np.ndarray
     saturated_skipped: np.ndarray
     implausible_ole: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
+    restarted: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     x_prior: np.ndarray | None = None
     P_prior: np.ndarray | None = None
     P_post: np.ndarray | None = None
@@ -168,6 +170,8 @@ class EkfTracker:
         self._layouts: dict[int, Layout] = {}
         self._streak = np.zeros(6, np.int64)
         self._streaking = False
+        ra = self.cfg.restart_after_s
+        self.restart_steps = int(np.ceil(ra / dt - 1e-9)) if np.isfinite(ra) else 2**62
         margin = np.deg2rad(OLE_PLAUSIBLE_MARGIN_DEG)
         self._ole_lo = arm.lower[self.fm.ole_idx] - margin
         self._ole_hi = arm.upper[self.fm.ole_idx] + margin
@@ -227,6 +231,8 @@ class EkfTracker:
         self.kf.P = P0
         self.started = True
         self.steps = 0
+        self._streak[:] = 0
+        self._streaking = False
 
     def predict(self) -> None:
         """Propagate the state one polling period."""
@@ -367,9 +373,17 @@ def run_ekf(
     ole_z = meas.ole_angle
     f_z = meas.f_sensor.reshape(n, 9)
     kf = tracker.kf
+    restarted = np.zeros(n, bool)
+    restart_steps = tracker.restart_steps
+    silent = 0
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
-        if i > first:
+        usable = masks[i].any()
+        if i > first and usable and silent >= restart_steps:
+            tracker.start(ole_z[i], meas.f_sensor[i], masks[i])
+            restarted[i] = True
+        elif i > first:
             tracker.predict()
+        silent = 0 if usable else silent + 1
         if keep_covariances:
             Xp[i] = kf.x[:, 0]
             Pp[i] = kf.P
@@ -385,7 +399,7 @@ def run_ekf(
         if on_step is not None:
             on_step(i, res.x)
     np.sqrt(SD, out=SD)
-    run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible)
+    run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible, restarted)
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F
     run.info = {"dt": dt, "first_step": float(first)}

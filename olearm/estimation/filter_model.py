@@ -68,6 +68,9 @@ class EkfConfig:
         init_sd_a: initial acceleration SD [rad/s²].
         fixed_lag_s: lag of the "fixed_lag" method [s]: each estimate uses the data up to
             this much later.
+        restart_after_s: after this long without a usable sample the next one restarts the
+            filter by the static fit of its start [s] (inf: never); across a restart the
+            smoothers pass no information.
     """
 
     process: str = "singer"
@@ -89,6 +92,7 @@ class EkfConfig:
     init_sd_v: float = 0.5
     init_sd_a: float = 5.0
     fixed_lag_s: float = 0.1
+    restart_after_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.process not in PROCESS_MODELS:
@@ -99,6 +103,8 @@ class EkfConfig:
             _check_values(name, getattr(self, name), zero_ok=False)
         for name in ("sta_sd_deg", "root_accel_sd", "fixed_lag_s"):
             _check_values(name, getattr(self, name), zero_ok=True)
+        if self.restart_after_s != np.inf:
+            _check_values("restart_after_s", self.restart_after_s, zero_ok=False)
         if np.size(self.ole_sd_rad) not in (1, 3):
             raise OlearmError(f"ole_sd_rad must be one value or 3, got {np.size(self.ole_sd_rad)}")
         for name in ("prior_every", "max_rejects"):

@@ -55,8 +55,10 @@ def _gains(run: FilterRun) -> tuple[np.ndarray, int]:
     assert run.P_post is not None and run.P_prior is not None and run.F is not None
     first = int(run.info.get("first_step", 0))
     C = np.zeros_like(run.P_post)
+    restarted = run.restarted if run.restarted.size else np.zeros(run.x.shape[0], bool)
     for k in range(first, run.x.shape[0] - 1):
-        C[k] = np.linalg.solve(run.P_prior[k + 1], run.F @ run.P_post[k]).T
+        if not restarted[k + 1]:  # across a restart no information flows back: C = 0
+            C[k] = np.linalg.solve(run.P_prior[k + 1], run.F @ run.P_post[k]).T
     return C, first
 
 
@@ -109,8 +111,11 @@ def fixed_lag_smooth(
     xs_all = run.x.copy()
     sd_all = run.sd.copy()
     out: list[tuple[int, np.ndarray, np.ndarray]] = []
+    restarted = run.restarted if run.restarted.size else np.zeros(run.x.shape[0], bool)
     for k in range(int(run.info.get("first_step", 0)), run.x.shape[0]):
-        out += window.push(run.x_prior[k], run.P_prior[k], run.x[k], run.P_post[k], k)
+        out += window.push(
+            run.x_prior[k], run.P_prior[k], run.x[k], run.P_post[k], k, bool(restarted[k])
+        )
     for k, x, P in out + window.drain():
         xs_all[k] = x
         sd_all[k] = np.sqrt(np.clip(np.diag(P), 0.0, None))
@@ -166,15 +171,24 @@ class FixedLagWindow(Generic[T]):
         x_post: np.ndarray,
         P_post: np.ndarray,
         tag: T | None,
+        restarted: bool = False,
     ) -> list[tuple[T, np.ndarray, np.ndarray]]:
         """Add the newest step; return the step L back, smoothed, if it has a tag.
+
+        Args:
+            x_prior, P_prior: the step's prior (for a restart: its start state).
+            x_post, P_post: its posterior.
+            tag: what to hand back with the smoothed step (None: not handed back).
+            restarted: the filter restarted at this step, so nothing flows back from it.
 
         Returns:
             [] or [(tag, x_s (n,), P_s (n, n))]. The arrays are copied on the way in.
         """
         if self._steps:
             prev = self._steps[-1]
-            prev.C = np.linalg.solve(P_prior, self.F @ prev.P).T
+            prev.C = (
+                np.zeros_like(self.F) if restarted else np.linalg.solve(P_prior, self.F @ prev.P).T
+            )
         self._steps.append(_Step(x_post.copy(), P_post.copy(), x_prior.copy(), P_prior.copy(), tag))
         return self._emit() if len(self._steps) > self.lag else []
 
