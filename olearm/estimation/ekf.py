@@ -353,7 +353,7 @@ def run_ekf(
     tracker = EkfTracker(arm, cfg, dt, naive=naive)
     nx = tracker.fm.nx
     masks = measurement_masks(meas, tracker)
-    usable = masks.any(axis=1)
+    usable = np.asarray(masks.any(axis=1), bool)
     first = int(np.argmax(usable)) if usable.any() else 0
     tracker.start(meas.ole_angle[first], meas.f_sensor[first], masks[first])
     X = np.empty((n, nx))
@@ -376,14 +376,15 @@ def run_ekf(
     restarted = np.zeros(n, bool)
     restart_steps = tracker.restart_steps
     silent = 0
+    usable_at = [bool(u) for u in usable]
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
-        usable = masks[i].any()
-        if i > first and usable and silent >= restart_steps:
+        ok = usable_at[i]
+        if i > first and ok and silent >= restart_steps:
             tracker.start(ole_z[i], meas.f_sensor[i], masks[i])
             restarted[i] = True
         elif i > first:
             tracker.predict()
-        silent = 0 if usable else silent + 1
+        silent = 0 if ok else silent + 1
         if keep_covariances:
             Xp[i] = kf.x[:, 0]
             Pp[i] = kf.P
