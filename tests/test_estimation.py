@@ -76,14 +76,21 @@ def test_compiled_measurement_kernel_equals_numpy_and_finite_differences() -> No
         np.testing.assert_allclose(h1, fm.h(x)[3:12], atol=1e-12)
 
 
-def test_gated_update_equals_filterpy_update() -> None:
-    rng = np.random.default_rng(22)
-    n, m = 21, 19
+def _update_problem(
+    seed: int, n: int, m: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.random.Generator]:
+    """A random SPD covariance P (n, n), Jacobian H (m, n), variances R (m,), state x."""
+    rng = np.random.default_rng(seed)
     A = rng.normal(size=(n, n))
     P = A @ A.T + np.eye(n)
     H = rng.normal(size=(m, n))
     R = rng.uniform(0.1, 2.0, m)
-    x = rng.normal(size=(n, 1))
+    return P, H, R, rng.normal(size=(n, 1)), rng
+
+
+def test_gated_update_equals_filterpy_update() -> None:
+    n, m = 21, 19
+    P, H, R, x, rng = _update_problem(22, n, m)
     z = rng.normal(size=m)
     ref = ExtendedKalmanFilter(n, m)
     ours = GatedEKF(n, m)
@@ -109,13 +116,8 @@ def test_gated_update_equals_filterpy_update() -> None:
 def test_gated_update_nis_over_leading_rows_and_gate() -> None:
     """The NIS of the first rows (sensor rows before priors) and a rejected block: the
     update then equals filterpy's with the kept rows only."""
-    rng = np.random.default_rng(24)
     n, m = 21, 12
-    A = rng.normal(size=(n, n))
-    P = A @ A.T + np.eye(n)
-    H = rng.normal(size=(m, n))
-    R = rng.uniform(0.1, 2.0, m)
-    x = rng.normal(size=(n, 1))
+    P, H, R, x, rng = _update_problem(24, n, m)
     z = (H @ x)[:, 0] + rng.normal(scale=0.1, size=m)
     z[3:6] += 100.0  # block 1 (rows 3-5) is an outlier
     ref, ours = ExtendedKalmanFilter(n, m), GatedEKF(n, m)
