@@ -167,7 +167,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     if args.mot:
         est.to_mot(args.mot)
         msg += f", and {args.mot}"
-    kinds = ("gated", "saturated", "implausible")
+    kinds = ("gated", "saturated", "implausible", "colliding")
     gated = {k: v for k, v in est.counts.items() if k.startswith(kinds) and v}
     if gated:
         msg += f"; {gated}"

@@ -77,6 +77,17 @@ def test_a_wrong_rate_in_the_sidecar_is_refused_not_binned_away(sim) -> None:  #
         track(rec, calibration=sim.truth.calibration)
 
 
+def test_a_few_colliding_replies_are_counted(sim) -> None:  # type: ignore[no-untyped-def]
+    s = sim.recording.streams[2]
+    extra = np.r_[np.arange(101), 100, np.arange(101, s.t.size)]  # reply 100 arrives twice
+    t = s.t[extra]
+    t[101] += 0.001
+    rec = _edited(sim.recording, 2, t=t, encoder=s.encoder[extra], accel=s.accel[extra])
+    est = track(rec, calibration=sim.truth.calibration)
+    assert est.counts["colliding_replies"] == 1
+    assert track(sim.recording, calibration=sim.truth.calibration).counts["colliding_replies"] == 0
+
+
 def test_non_finite_counts_are_refused_at_construction() -> None:
     enc = np.zeros((4, 3))
     enc[2, 1] = np.nan

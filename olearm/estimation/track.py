@@ -19,9 +19,12 @@ from olearm.recording import Recording
 __all__ = ["MAX_DUPLICATE_FRACTION", "METHODS", "prepare", "track", "track_measurements"]
 
 METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
-MAX_DUPLICATE_FRACTION = 0.01
-"""More replies than this fraction landing on an already filled polling cycle (a wrong
-``rate_hz``) make :func:`track` refuse the recording rather than drop them."""
+MAX_DUPLICATE_FRACTION = 0.1
+"""More replies than this fraction landing on a polling cycle the same node already filled
+(with no free cycle next to it) make :func:`track` refuse the recording: its ``rate_hz`` is
+not the real one. Fewer are what host timestamps do under load (a stall, then a burst);
+the later reply of a pair is kept and ``Estimate.counts["colliding_replies"]`` says how many
+were not."""
 
 
 def _counts(run: FilterRun) -> dict[str, int]:
@@ -151,4 +154,6 @@ def track(
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
     arm, meas = prepare(recording, arm, calibration)
-    return track_measurements(meas, arm, method, config, progress=progress)
+    est = track_measurements(meas, arm, method, config, progress=progress)
+    est.counts["colliding_replies"] = recording.aligned().duplicates
+    return est
