@@ -19,8 +19,9 @@ from tqdm import tqdm
 from olearm.calibration import Measurements
 from olearm.errors import OlearmError
 from olearm.estimation.filter_model import EkfConfig, FilterModel, Layout
-from olearm.estimation.kalman import GatedEKF, GateResult, gate
+from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
+from olearm.estimation.naive import naive_update
 from olearm.estimation.start import initial_fit
 from olearm.model import ArmModel
 
@@ -69,43 +70,6 @@ class FilterRun:
     P_post: np.ndarray | None = None
     F: np.ndarray | None = None
     info: dict[str, float] = field(default_factory=dict)
-
-
-def _naive_update(
-    kf: GatedEKF,
-    fm: FilterModel,
-    z: np.ndarray,
-    lay: Layout,
-    s_thr: np.ndarray,
-    t_thr: np.ndarray,
-) -> GateResult:
-    """Reference update: FD Jacobian, h(x) evaluated again, filterpy's stock update."""
-    idx = lay.idx
-
-    def hx(xc: np.ndarray) -> np.ndarray:
-        return fm.h(xc[:, 0])[idx][:, None]
-
-    def H(xc: np.ndarray) -> np.ndarray:
-        return fm.jacobian_fd(xc[:, 0])[idx]
-
-    Hm = H(kf.x)
-    y = z - hx(kf.x)[:, 0]
-    R = np.diag(fm.R[idx])
-    S = Hm @ kf.P @ Hm.T + R
-    keep, rejected = gate(y, S, lay.scalar_rows, s_thr, lay.triple_rows, t_thr)
-    used = np.flatnonzero(keep)
-    nis = 0.0
-    if used.size:
-        kf.update(
-            z[used][:, None],
-            lambda xc: H(xc)[used],
-            lambda xc: hx(xc)[used],
-            R=R[np.ix_(used, used)],
-        )
-        um = used[used < lay.n_meas]
-        if um.size:
-            nis = float(y[um] @ np.linalg.solve(S[np.ix_(um, um)], y[um]))
-    return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y)
 
 
 OLE_PLAUSIBLE_MARGIN_DEG = 30.0
@@ -272,7 +236,7 @@ class EkfTracker:
             t_thr = np.where(open_gate[lay.triple_blocks], t_thr, np.inf)
         idx = lay.idx
         if self.naive:
-            res = _naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
+            res = naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
         else:
             fm.measure(kf.x[:, 0], self._hx, self._H)
             rows = lay.rows
