@@ -146,15 +146,16 @@ def _cmd_track(args: argparse.Namespace) -> int:
             raise OlearmError(f"output {target} is the input recording; give another name")
     rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
     cal = _load_calibration(args.calibration)
-    steps = rec.aligned().t.size
+    steps = max(len(st) for st in rec.streams.values())  # ~ polling cycles, without binning
     if args.view:
         from olearm.estimation.track import prepare, track_measurements
         from olearm.viz import LiveViewer
 
-        arm, meas = prepare(rec, calibration=cal)
+        arm, meas, colliding = prepare(rec, calibration=cal)
         with LiveViewer(arm, pace=True) as viewer:
             print(f"viewer: {viewer.url}")
             est = track_measurements(meas, arm, args.method, on_step=viewer.step_callback(meas.t))
+        est.counts["colliding_replies"] = colliding
     else:
         est = track(
             rec,

@@ -331,9 +331,10 @@ def run_ekf(
         Pp = np.empty((n, nx, nx))
         Pu = np.empty((n, nx, nx))
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
-    implausible = np.sum(
-        meas.present & np.isfinite(meas.ole_angle) & ~tracker.plausible_ole(meas.ole_angle), axis=0
-    ).astype(np.int64)
+    # masks[:, :3] is present & finite & plausible, so what it drops of the first two is this
+    implausible = np.sum(meas.present & np.isfinite(meas.ole_angle) & ~masks[:, :3], axis=0).astype(
+        np.int64
+    )
     ole_z = meas.ole_angle
     f_z = meas.f_sensor.reshape(n, 9)
     kf = tracker.kf

@@ -97,9 +97,10 @@ def prepare(
     recording: Recording,
     arm: ArmModel | None = None,
     calibration: SubjectCalibration | None = None,
-) -> tuple[ArmModel, Measurements]:
+) -> tuple[ArmModel, Measurements, int]:
     """The checks and calibration :func:`track` applies before tracking: the arm model
-    (default: the calibration's side and lengths) and the calibrated measurements.
+    (default: the calibration's side and lengths), the calibrated measurements, and how
+    many replies collided on the polling grid (see :data:`MAX_DUPLICATE_FRACTION`).
 
     Raises:
         OlearmError: not a recording, an empty one, or a model of the other arm.
@@ -123,7 +124,7 @@ def prepare(
             f"of the same node already filled: is the recording's rate_hz "
             f"({recording.meta.rate_hz:g} Hz) its real polling rate?"
         )
-    return arm, calibration.apply(al, recording.meta.device)
+    return arm, calibration.apply(al, recording.meta.device), al.duplicates
 
 
 def track(
@@ -153,7 +154,7 @@ def track(
     """
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
-    arm, meas = prepare(recording, arm, calibration)
+    arm, meas, colliding = prepare(recording, arm, calibration)
     est = track_measurements(meas, arm, method, config, progress=progress)
-    est.counts["colliding_replies"] = recording.aligned().duplicates
+    est.counts["colliding_replies"] = colliding
     return est
