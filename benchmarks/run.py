@@ -45,6 +45,17 @@ RUNS: dict[str, list[str]] = {
         "--session",
         "thorough",
     ],
+    "calibration_thorough_80_159": [
+        "bench",
+        "--json",
+        "--calibration",
+        "--subjects",
+        "80",
+        "--first-subject",
+        "80",
+        "--session",
+        "thorough",
+    ],
 }
 QUICK: dict[str, list[str]] = {
     "bench": ["bench", "--json", "--quick", "--methods", "ekf,paper", "--no-fitted"],

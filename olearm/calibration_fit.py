@@ -44,6 +44,7 @@ from olearm.calibration_quality import (
     hold_label,
     hold_report,
     ole_report,
+    unread_gesture_warning,
 )
 from olearm.calibration_session import POSES, CalibrationSession, PoseHold
 from olearm.errors import CalibrationError, OlearmError
@@ -299,6 +300,8 @@ def calibrate(
     _check_required(session.holds)
     data = _hold_data(session, trim_s)
     warnings = [] if lengths else ["segment lengths are defaults (1.75 m body)"]
+    if unread := unread_gesture_warning(data, pose_sd_deg):
+        warnings.append(unread)
     ole: dict[str, OleSensor] = {}
     ole_rep: dict[str, OleFitReport] = {}
     for j in OLE_JOINTS:

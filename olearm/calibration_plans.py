@@ -17,6 +17,7 @@ from olearm.arm_urdf import JOINT_NAMES
 __all__ = [
     "DEFAULT_SESSION",
     "GESTURE_ANGLES_DEG",
+    "GONIOMETER_GESTURE_ANGLES_DEG",
     "POSES",
     "SESSIONS",
     "TABLE_HOLDS",
@@ -38,6 +39,9 @@ class Pose:
         ole_joint: the OLE joint this pose is a gesture of (None for static postures).
         on_body: False for the table holds, in which the modules lie off the body in
             orientations nobody measures (q_deg is then meaningless).
+        read_joint: the joint the examiner reads with a goniometer in this pose: the OLE
+            joint of an OLE gesture, the gesture's joint of a goniometer gesture
+            (:data:`GONIOMETER_GESTURE_ANGLES_DEG`), None otherwise.
     """
 
     name: str
@@ -45,6 +49,7 @@ class Pose:
     description: str
     ole_joint: str | None = None
     on_body: bool = True
+    read_joint: str | None = None
 
     @property
     def q(self) -> np.ndarray:
@@ -59,10 +64,20 @@ GESTURE_ANGLES_DEG: dict[str, tuple[float, ...]] = {
 }
 """The paper's OLE gestures (§II-A: 0°, 30°, 60°, ...) per OLE joint [deg]."""
 
+GONIOMETER_GESTURE_ANGLES_DEG: dict[str, tuple[float, ...]] = {
+    "forearm_pronation": (-80.0, -40.0, 0.0, 40.0, 80.0),
+    "wrist_deviation": (-15.0, 0.0, 15.0, 30.0),
+}
+"""Gestures of the joints no OLE reads, taken with a goniometer reading [deg]: elbow at 90°,
+upper arm at the side; the deviation gestures with the thumb up, so that the hand's
+deviation axis is horizontal and gravity sees a rotation about it."""
+
 _GESTURE_BASE = {
     "shoulder_plane": ((0, 90, 0, 0, 0, 0, 0), "arm raised to horizontal, swung to plane {a}°"),
     "elbow_flexion": ((0, 0, 0, 0, 0, 0, 0), "upper arm hanging, elbow flexed to {a}°"),
     "wrist_flexion": ((0, 0, 0, 90, 80, 0, 0), "elbow 90°, palm down, wrist flexed to {a}°"),
+    "forearm_pronation": ((0, 0, 0, 90, 0, 0, 0), "elbow 90°, forearm pronated to {a}°"),
+    "wrist_deviation": ((0, 0, 0, 90, 0, 0, 0), "elbow 90°, thumb up, wrist deviated to {a}°"),
 }
 _STATIC = {
     "arm_hanging": ((0, 0, 0, 0, 0, 0, 0), "arm relaxed at the side, thumb forward (zero pose)"),
@@ -87,13 +102,16 @@ def _library() -> dict[str, Pose]:
     out: dict[str, Pose] = {}
     for name, (q, text) in _STATIC.items():
         out[name] = Pose(name, tuple(float(v) for v in q), text)
-    for joint, angles in GESTURE_ANGLES_DEG.items():
+    gestures = [(j, a, True) for j, a in GESTURE_ANGLES_DEG.items()]
+    gestures += [(j, a, False) for j, a in GONIOMETER_GESTURE_ANGLES_DEG.items()]
+    for joint, angles, ole in gestures:
         base, text = _GESTURE_BASE[joint]
         for a in angles:
             vec = [float(v) for v in base]
             vec[JOINT_NAMES.index(joint)] = a
             name = _gesture_name(joint, a)
-            out[name] = Pose(name, tuple(vec), text.format(a=f"{a:g}"), joint)
+            desc = text.format(a=f"{a:g}")
+            out[name] = Pose(name, tuple(vec), desc, joint if ole else None, read_joint=joint)
     out[TABLE_POSE] = Pose(
         TABLE_POSE,
         (0.0,) * len(JOINT_NAMES),
@@ -131,6 +149,8 @@ _STATIC_BLOCK = (
     "arm_backward",
     "arm_hanging",
 )
+_DEVIATION_SWEEP = _sweep("wrist_deviation", (0, 15, 30, 15, 0, -15, 0))
+_PRONATION_SWEEP = _sweep("forearm_pronation", (0, 40, 80, 40, 0, -40, -80, -40, 0))
 DEFAULT_SESSION: tuple[str, ...] = (
     *(TABLE_POSE,) * TABLE_HOLDS,
     *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)),
@@ -138,13 +158,15 @@ DEFAULT_SESSION: tuple[str, ...] = (
     *_STATIC_BLOCK,
     *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)),
     *_STATIC_BLOCK,
+    *_DEVIATION_SWEEP,
+    *_PRONATION_SWEEP,
     *_STATIC_BLOCK,
 )
-"""The quick session (64 holds, about 4 min with 2 s holds and 1.5 s moves, plus strapping
-the modules on): the table test, each OLE gesture twice, the static block 3 times. Enough
-for tracking (a fitted calibration costs under 0.2° RMSE on the bench) and for bias, gain
-and the OLE curves; mountings to about 1° on average but not for every subject (use
-:data:`THOROUGH_SESSION` for that)."""
+"""The quick session (80 holds, about 5 min with 2 s holds and 1.5 s moves, plus strapping
+the modules on): the table test, each OLE gesture twice, the deviation and pronation
+gestures once, the static block 3 times. Enough for tracking (a fitted calibration costs
+under 0.2° RMSE on the bench) and for bias, gain and the OLE curves; mountings to about 1°
+on average but not for every subject (use :data:`THOROUGH_SESSION` for that)."""
 
 _THOROUGH_STATIC = tuple(_STATIC)
 THOROUGH_SESSION: tuple[str, ...] = (
@@ -152,14 +174,16 @@ THOROUGH_SESSION: tuple[str, ...] = (
     *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)) * 3,
     *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)) * 2,
     *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)) * 2,
+    *_DEVIATION_SWEEP * 2,
+    *_PRONATION_SWEEP * 2,
     *_THOROUGH_STATIC * 6,
 )
-"""The session for a study (151 holds, about 7 min with 1.5 s holds and 1 s moves, plus
-strapping the modules on): the table test, the elbow sweep three times, the others twice,
-every static pose of the library six times. The mountings need the many holds: a module's
-rotation about a joint axis that no reading pins (shoulder rotation, pronation, deviation)
-is separated from that joint's pose error in each hold only by averaging over holds
-(docs/calibration.md)."""
+"""The session for a study (183 holds, about 8 min with 1.5 s holds and 1 s moves, plus
+strapping the modules on): the table test, the elbow sweep three times, the other OLE
+gestures and the deviation and pronation gestures twice, every static pose of the library
+six times. The mountings need the many holds and the readings: a module's rotation about a
+joint axis that no reading pins is separated from that joint's pose error in each hold only
+by averaging over holds (docs/calibration.md)."""
 
 SESSIONS: dict[str, tuple[tuple[str, ...], float, float]] = {
     "default": (DEFAULT_SESSION, 2.0, 1.5),

@@ -20,7 +20,15 @@ from olearm.calibration_report import AccelFitReport, HoldReport, OleFitReport
 from olearm.calibration_session import POSES, PoseHold
 from olearm.sensors.ole import OleSensor
 
-__all__ = ["HoldData", "QualityLimits", "accel_report", "hold_label", "hold_report", "ole_report"]
+__all__ = [
+    "HoldData",
+    "QualityLimits",
+    "accel_report",
+    "hold_label",
+    "hold_report",
+    "ole_report",
+    "unread_gesture_warning",
+]
 
 
 @dataclass(frozen=True)
@@ -68,6 +76,23 @@ class HoldData:
 
 def hold_label(i: int, h: PoseHold) -> str:
     return f"hold {i + 1} ({h.pose}, {h.t_start:g}-{h.t_end:g} s)"
+
+
+def unread_gesture_warning(data: list[HoldData], pose_sd_deg: float) -> str:
+    """The warning for goniometer gestures without their reading ('' if there are none)."""
+    unread = [
+        hold_label(i, d.hold)
+        for i, d in enumerate(data)
+        if (j := POSES[d.hold.pose].read_joint) is not None
+        and POSES[d.hold.pose].ole_joint is None
+        and j not in d.hold.goniometer_deg
+    ]
+    if not unread:
+        return ""
+    return (
+        f"{len(unread)} goniometer gesture hold(s) without a reading of their joint, nominal "
+        f"angle trusted to {pose_sd_deg:g}° instead: " + ", ".join(unread)
+    )
 
 
 def ole_report(

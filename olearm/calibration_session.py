@@ -35,6 +35,7 @@ from olearm.recording import Recording, atomic_write_text, read_recording
 __all__ = [
     "DEFAULT_SESSION",
     "GESTURE_ANGLES_DEG",
+    "GONIOMETER_GESTURE_ANGLES_DEG",
     "POSES",
     "POSES_HEADER",
     "SESSIONS",
@@ -54,6 +55,7 @@ __all__ = [
 from olearm.calibration_plans import (
     DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
+    GONIOMETER_GESTURE_ANGLES_DEG,
     POSES,
     SESSIONS,
     TABLE_HOLDS,

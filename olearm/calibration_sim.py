@@ -109,9 +109,9 @@ def simulate_session(
             t += hold_s
             continue
         gonio = {}
-        if pose.ole_joint is not None:
-            actual = math.degrees(q[JOINT_NAMES.index(pose.ole_joint)])
-            gonio[pose.ole_joint] = actual + float(rng.normal(0.0, goniometer_sd_deg))
+        if pose.read_joint is not None:
+            actual = math.degrees(q[JOINT_NAMES.index(pose.read_joint)])
+            gonio[pose.read_joint] = actual + float(rng.normal(0.0, goniometer_sd_deg))
         for j in read_joints:
             if j not in gonio:
                 actual = math.degrees(q[JOINT_NAMES.index(j)])

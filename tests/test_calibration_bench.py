@@ -20,7 +20,7 @@ def test_session_plans_use_library_poses() -> None:
     assert set(SESSIONS) == {"default", "thorough"}
     for poses, hold_s, move_s in SESSIONS.values():
         assert set(poses) <= set(POSES) and hold_s > 0 and move_s > 0
-    assert len(THOROUGH_SESSION) == 151 and len(DEFAULT_SESSION) == 64
+    assert len(THOROUGH_SESSION) == 183 and len(DEFAULT_SESSION) == 80
 
 
 def test_scoring_of_a_perfect_fit_is_zero() -> None:
@@ -51,8 +51,8 @@ def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     assert main(["bench", "--calibration", "--subjects", "1", "--first-subject", "1", "--json",
                  "-o", str(out)]) == 0  # fmt: skip
     assert json.loads(out.read_text())["calibration"]["accel"] == res["accel"]
-    assert res["session"] == "default" and res["holds"] == 64 and res["subjects"] == 1
-    assert 240 < res["session_duration_s"] < 260
+    assert res["session"] == "default" and res["holds"] == 80 and res["subjects"] == 1
+    assert 300 < res["session_duration_s"] < 315
     for o in res["ole"].values():
         assert 0 < o["held_out_rms_deg_pooled"] < 1.5
     for a in res["accel"].values():
@@ -72,7 +72,7 @@ def test_cli_bench_calibration(tmp_path: Path, capsys: pytest.CaptureFixture[str
     out = tmp_path / "cal.json"
     assert main(["bench", "--calibration", "--subjects", "2", "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "session 'default': 64 holds" in text and "hand_sensor" in text
+    assert "session 'default': 80 holds" in text and "hand_sensor" in text
     d = json.loads(out.read_text())["calibration"]
     assert d["subjects"] == 2 and set(d["accel"]) == {
         "upper_arm_sensor",

@@ -13,6 +13,7 @@ from olearm.calibration import SubjectCalibration
 from olearm.calibration_bench import effective_mounting as _effective_mount
 from olearm.calibration_fit import calibrate, segment_lengths
 from olearm.calibration_session import (
+    DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
     POSES,
     SESSIONS,
@@ -20,6 +21,7 @@ from olearm.calibration_session import (
     CalibrationSession,
     PoseHold,
 )
+from olearm.calibration_session import GONIOMETER_GESTURE_ANGLES_DEG as GONIOMETER_GESTURES
 from olearm.calibration_sim import simulate_session
 from olearm.errors import OlearmError
 from olearm.simulate import sample_subject
@@ -60,18 +62,15 @@ def test_ole_error_at_held_out_angles_is_within_1_deg(thorough) -> None:
 
 
 def test_accelerometer_bias_scale_and_mounting_are_recovered(thorough) -> None:
-    """Bias within 1 mg (target 5 mg). Mounting within 1° (the target) for the upper arm
-    and forearm; the hand meets it for 78 of 80 bench subjects but not this one (1.03°), so
-    its error is held to the fit's own predicted SD instead (docs/calibration.md)."""
+    """Bias within 1 mg (target 5 mg), mounting within 1° (the target), and within three of
+    the fit's own predicted SDs per axis."""
     true, cal, _, report = thorough
     for f, a in cal.accel.items():
         t = true.accel[f]
         dR = _effective_mount(true, f).T @ a.R_model_sensor
         err = Rotation.from_matrix(dR).as_rotvec(degrees=True)
-        if f == "hand_sensor":
-            assert np.all(np.abs(err) <= 3.0 * np.array(report.accel[f].mounting_sd_deg)), err
-        else:
-            assert np.linalg.norm(err) <= 1.0, f
+        assert np.linalg.norm(err) <= 1.0, (f, err)
+        assert np.all(np.abs(err) <= 3.0 * np.array(report.accel[f].mounting_sd_deg)), (f, err)
         np.testing.assert_allclose(a.errors.bias_g, t.errors.bias_g, atol=0.001)  # 1 mg
         G_true = t.errors.gain @ t.R_model_sensor.T
         G_fit = a.errors.gain @ a.R_model_sensor.T
@@ -98,9 +97,35 @@ def _with_holds(session: CalibrationSession, holds: list[PoseHold]) -> Calibrati
     return dataclasses.replace(session, holds=tuple(holds))
 
 
+def test_goniometer_gestures_pin_the_hand_and_are_missed_when_unread(fitted) -> None:
+    """The deviation and pronation gestures' readings pin the hand's mounting about the
+    deviation and pronation axes (its z and x); without them the fit trusts the nominal
+    angle to pose_sd_deg, says so naming the holds, and its predicted SD grows."""
+    true, _, session, report = fitted
+    gestures = [h for h in session.holds if POSES[h.pose].read_joint in GONIOMETER_GESTURES]
+    assert len(gestures) >= 8 and all(
+        set(h.goniometer_deg) == {POSES[h.pose].read_joint} for h in gestures
+    )
+    assert not any("goniometer gesture" in w for w in report.warnings)
+    unread = [PoseHold(h.t_start, h.t_end, h.pose) if h in gestures else h for h in session.holds]
+    _, rep = calibrate(_with_holds(session, unread), lengths=true.lengths)
+    (w,) = [w for w in rep.warnings if "goniometer gesture" in w]
+    assert w.startswith(f"{len(gestures)} goniometer gesture hold(s)") and "wrist_deviation_15" in w
+    sd_read = np.array(report.accel["hand_sensor"].mounting_sd_deg)
+    sd_unread = np.array(rep.accel["hand_sensor"].mounting_sd_deg)
+    assert sd_read[2] < 0.85 * sd_unread[2] and sd_read[0] < 0.9 * sd_unread[0], (
+        sd_read,
+        sd_unread,
+    )
+
+
 def test_missing_required_pose_is_named(fitted) -> None:
     _, _, session, _ = fitted
+    same = [p for p in POSES if POSES[p].q_deg == POSES["palm_up"].q_deg]
+    assert same == ["palm_up", "forearm_pronation_-80"]  # either one stands for the other
     holds = [h for h in session.holds if h.pose != "palm_up"]
+    calibrate(_with_holds(session, holds))
+    holds = [h for h in session.holds if h.pose not in same]
     with pytest.raises(CalibrationError, match="palm_up"):
         calibrate(_with_holds(session, holds))
 
@@ -217,11 +242,13 @@ def test_a_subject_with_a_carrying_angle_is_fitted_on_their_own_model() -> None:
 
 def test_goniometer_readings_of_any_joint_tighten_the_mountings() -> None:
     """A reading of pronation and deviation in every hold pins the mountings about those
-    axes, which otherwise only the 3° pose prior averaged over holds can."""
+    axes, which otherwise (the quick plan without its pronation and deviation gestures) only
+    the 3° pose prior averaged over holds can."""
     true, _ = sample_subject(np.random.default_rng(2024))
+    poses = [p for p in DEFAULT_SESSION if POSES[p].read_joint not in GONIOMETER_GESTURES]
     sds = {}
     for joints in ((), ("forearm_pronation", "wrist_deviation")):
-        rec, holds, _ = simulate_session(true, seed=7, read_joints=joints)
+        rec, holds, _ = simulate_session(true, poses=poses, seed=7, read_joints=joints)
         if joints:
             body = [h for h in holds if POSES[h.pose].on_body]
             assert all(set(joints) <= set(h.goniometer_deg) for h in body)

@@ -17,6 +17,7 @@ from olearm.calibration_fit import REQUIRED_POSES
 from olearm.calibration_session import (
     DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
+    GONIOMETER_GESTURE_ANGLES_DEG,
     POSES,
     TABLE_HOLDS,
     TABLE_MOVE_S,
@@ -46,6 +47,28 @@ def test_pose_library_is_within_the_joint_limits() -> None:
         assert 0.0 in GESTURE_ANGLES_DEG[joint]
     assert set(DEFAULT_SESSION) <= set(POSES)
     assert set(REQUIRED_POSES) <= set(POSES)
+
+
+def test_goniometer_gestures_read_their_joint_where_gravity_sees_the_hand_turn() -> None:
+    """The pronation and deviation gestures carry a goniometer reading of their joint (the OLE
+    gestures of theirs); in the deviation gestures the hand's z axis, which lies along the
+    deviation axis, is horizontal, so a hand mounting rotation about it moves the gravity the
+    module reads (with z vertical, as palm down, it would not)."""
+    from olearm.model import ArmModel
+
+    for joint, angles in GONIOMETER_GESTURE_ANGLES_DEG.items():
+        gestures = [p for p in POSES.values() if p.read_joint == joint]
+        assert sorted(p.q_deg[JOINT_NAMES.index(joint)] for p in gestures) == sorted(angles)
+        assert all(p.ole_joint is None and p.on_body for p in gestures)
+    for p in POSES.values():
+        assert p.ole_joint is None or p.read_joint == p.ole_joint, p.name
+    assert POSES["arm_hanging"].read_joint is None and POSES[TABLE_POSE].read_joint is None
+    arm = ArmModel.default()
+    for a in GONIOMETER_GESTURE_ANGLES_DEG["wrist_deviation"]:
+        R_world_hand = arm.frame_placement(POSES[f"wrist_deviation_{a:g}"].q, "hand_sensor")[:3, :3]
+        assert abs(R_world_hand[2, 2]) < 0.05, a  # z horizontal
+    R_palm_down = arm.frame_placement(POSES["palm_down"].q, "hand_sensor")[:3, :3]
+    assert abs(R_palm_down[2, 2]) > 0.95
 
 
 def test_goniometer_overrides_the_nominal_angle() -> None:
@@ -178,11 +201,12 @@ def test_poses_round_trip_is_exact(tmp_path: Path, steps: list) -> None:
 
 def test_simulated_session_holds_and_goniometer() -> None:
     true, _ = sample_subject(np.random.default_rng(3))
-    poses = ("arm_hanging", "elbow_flexion_60", "palm_up")
+    poses = ("arm_hanging", "elbow_flexion_60", "palm_up", "wrist_deviation_15")
     rec, holds, truth = simulate_session(true, poses=poses, hold_s=1.0, move_s=1.0, seed=4)
     assert [h.pose for h in holds] == list(poses)
     assert holds[1].t_start == pytest.approx(2.0) and holds[1].t_end == pytest.approx(3.0)
     assert set(holds[1].goniometer_deg) == {"elbow_flexion"} and holds[0].goniometer_deg == {}
+    assert set(holds[3].goniometer_deg) == {"wrist_deviation"}
     traj = truth.traj
     mid = np.argmin(np.abs(traj.t - 2.5))
     actual = math.degrees(traj.q[mid, JOINT_NAMES.index("elbow_flexion")])
@@ -190,7 +214,7 @@ def test_simulated_session_holds_and_goniometer() -> None:
     assert abs(holds[1].goniometer_deg["elbow_flexion"] - actual) < 5.0  # goniometer: N(0, 1°)
     assert np.ptp(traj.q[(traj.t > 2.0) & (traj.t < 3.0)], axis=0).max() < 1e-9  # still
     assert truth.calibration is true
-    assert rec.duration_s == pytest.approx(5.0, abs=0.01)
+    assert rec.duration_s == pytest.approx(7.0, abs=0.01)
     with pytest.raises(OlearmError, match="did you mean"):
         simulate_session(true, poses=("palm_upp",))
 
