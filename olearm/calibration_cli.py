@@ -52,6 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--pose-sd-deg", type=float, default=3.0, help="assumed pose accuracy of the subject [deg]"
     )
+    p.add_argument(
+        "--goniometer-sd-deg", type=float, default=1.0, help="assumed goniometer accuracy [deg]"
+    )
     p.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     return p
@@ -82,6 +85,7 @@ def _run(args: argparse.Namespace) -> int:
         ole_degree=args.ole_degree,
         accel_model=args.accel_model,
         pose_sd_deg=args.pose_sd_deg,
+        goniometer_sd_deg=args.goniometer_sd_deg,
         fit_carrying_angle=args.fit_carrying_angle,
         provenance={
             "segment_lengths": how,

@@ -193,19 +193,19 @@ def _fit_ole(
 
 
 def _reference(
-    data: list[HoldData], ole: dict[str, OleSensor], pose_sd_deg: float
+    data: list[HoldData], ole: dict[str, OleSensor], pose_sd_deg: float, gonio_sd_deg: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Reference joint vectors [rad] and prior SDs: goniometer, else fitted OLE, else nominal."""
     q = np.array([d.hold.q_reference for d in data])
     sd = np.full(q.shape, math.radians(pose_sd_deg))
     for i, d in enumerate(data):
         for j in d.hold.goniometer_deg:  # a reading of any joint beats the nominal pose
-            sd[i, JOINT_NAMES.index(j)] = math.radians(GONIOMETER_SD_DEG)
+            sd[i, JOINT_NAMES.index(j)] = math.radians(gonio_sd_deg)
     for k, j in enumerate(OLE_JOINTS):
         c = JOINT_NAMES.index(j)
         for i, d in enumerate(data):
             if j in d.hold.goniometer_deg:
-                sd[i, c] = math.radians(GONIOMETER_SD_DEG)
+                sd[i, c] = math.radians(gonio_sd_deg)
             else:
                 q[i, c] = float(ole[j].counts_to_angle(d.count_mean[k], warn=False))
                 sd[i, c] = math.radians(OLE_HOLD_SD_DEG)
@@ -255,6 +255,7 @@ def calibrate(
     ole_degree: int = 3,
     accel_model: str = "symmetric",
     pose_sd_deg: float = 3.0,
+    goniometer_sd_deg: float = GONIOMETER_SD_DEG,
     trim_s: float = TRIM_S,
     limits: QualityLimits | None = None,
     provenance: Mapping[str, str] | None = None,
@@ -272,6 +273,9 @@ def calibrate(
         accel_model: "symmetric" (bias and symmetric gain K) or "diagonal" (per-axis bias
             and scale, M = I).
         pose_sd_deg: how closely the subject is assumed to reach a nominal pose [deg].
+        goniometer_sd_deg: how accurate the goniometer readings are assumed to be [deg]
+            (the accelerometer chain fit's prior on a read joint; the OLE curves go
+            through the readings whatever it is).
         trim_s: samples this close to the ends of a hold are left out [s].
         limits: quality limits of the report.
         provenance: extra provenance entries for the calibration.
@@ -291,8 +295,9 @@ def calibrate(
         raise OlearmError(f"ole_fit must be one of {OLE_FITS}, got {ole_fit!r}")
     if accel_model not in ACCEL_MODELS:
         raise OlearmError(f"accel_model must be one of {ACCEL_MODELS}, got {accel_model!r}")
-    if not (math.isfinite(pose_sd_deg) and pose_sd_deg > 0):
-        raise OlearmError(f"pose_sd_deg must be > 0, got {pose_sd_deg}")
+    for name, sd in (("pose_sd_deg", pose_sd_deg), ("goniometer_sd_deg", goniometer_sd_deg)):
+        if not (isinstance(sd, (int, float)) and math.isfinite(sd) and sd > 0):
+            raise OlearmError(f"{name} must be a finite number > 0, got {sd!r}")
     if isinstance(ole_degree, bool) or not isinstance(ole_degree, int) or not 1 <= ole_degree <= 9:
         raise OlearmError(f"ole_degree must be an integer from 1 to 9, got {ole_degree!r}")
     lim = limits or QualityLimits()
@@ -310,7 +315,7 @@ def calibrate(
         ole_rep[j] = ole_report(j, ole[j], resid, idx, session.holds, note, lim)
     on_body = np.array([POSES[d.hold.pose].on_body for d in data])
     body_data = [d for d, b in zip(data, on_body, strict=True) if b]
-    q_ref, q_sd = _reference(body_data, ole, pose_sd_deg)
+    q_ref, q_sd = _reference(body_data, ole, pose_sd_deg, goniometer_sd_deg)
     r = np.array([d.accel_mean_g for d in body_data])
     r_table = np.array([d.accel_mean_g for d in data]).reshape(-1, 3, 3)[~on_body]
     body = lengths or SegmentLengths()
@@ -360,6 +365,8 @@ def calibrate(
         "olearm_version": olearm.__version__,
         "ole_fit": ole_fit if ole_fit == "table" else f"poly{ole_degree}",
         "accel_model": accel_model,
+        "pose_sd_deg": f"{pose_sd_deg:g}",
+        "goniometer_sd_deg": f"{goniometer_sd_deg:g}",
         **extra_prov,
         **dict(provenance or {}),
     }

@@ -51,9 +51,11 @@ def test_calibrate_then_track_matches_the_true_calibration(
     assert len(cal.provenance["session_sha256"]) == 64
     assert load_calibration_report(d / "subject.json")["ok"] is True  # type: ignore[index]
     carried = [*_args(d, out="carried.json"), "--carrying-angle-deg", "9"]
+    carried += ["--goniometer-sd-deg", "2.5"]
     assert main(carried) in (0, 1)  # the subject has no carrying angle: the fit may warn
     back = SubjectCalibration.load(d / "carried.json")
     assert np.rad2deg(back.lengths.carrying_angle) == pytest.approx(9.0)
+    assert back.provenance["goniometer_sd_deg"] == "2.5"
     assert main([*_args(d, out="fitted.json"), "--fit-carrying-angle"]) == 0
     fitted = SubjectCalibration.load(d / "fitted.json")
     assert abs(np.rad2deg(fitted.lengths.carrying_angle)) < 1.5  # the truth is 0
@@ -92,6 +94,7 @@ def test_failed_quality_check_writes_and_exits_1(
         ("t_start,t_end,pose\n0,2,arm_hanging\n3,5,palm_upp\n", [], ["line 3", "palm_upp"]),
         ("t_start,t_end,pose\n0,2,arm_hanging\n", [], ["required pose", "palm_up"]),
         (None, ["--height-m", "175"], ["height_m"]),
+        (None, ["--goniometer-sd-deg", "0"], ["goniometer_sd_deg must be a finite number > 0"]),
     ],
 )
 def test_errors_go_to_stderr_with_status_2(

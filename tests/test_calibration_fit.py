@@ -117,6 +117,10 @@ def test_goniometer_gestures_pin_the_hand_and_are_missed_when_unread(fitted) -> 
         sd_read,
         sd_unread,
     )
+    cal2, rep2 = calibrate(session, lengths=true.lengths, goniometer_sd_deg=2.0)
+    sd_2 = np.array(rep2.accel["hand_sensor"].mounting_sd_deg)  # every reading trusted less
+    assert np.all(sd_2 > sd_read), (sd_read, sd_2)
+    assert cal2.provenance["goniometer_sd_deg"] == "2" and cal2.provenance["pose_sd_deg"] == "3"
 
 
 def test_missing_required_pose_is_named(fitted) -> None:
@@ -200,6 +204,10 @@ def test_options_are_validated(fitted) -> None:
     for kw in ({"ole_fit": "spline"}, {"accel_model": "full"}, {"pose_sd_deg": 0.0}):
         with pytest.raises(OlearmError):
             calibrate(session, **kw)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "1"):
+        for name in ("pose_sd_deg", "goniometer_sd_deg"):
+            with pytest.raises(OlearmError, match=f"{name} must be a finite number > 0"):
+                calibrate(session, **{name: bad})
     for degree in (-2, 0, 10, 2.5, True):
         with pytest.raises(OlearmError, match="ole_degree must be an integer from 1 to 9"):
             calibrate(session, ole_degree=degree)
