@@ -1,6 +1,6 @@
 """The accelerometer part of the calibration fit: bias and gain per module, mounting
-rotation by Wahba/Kabsch, and the joint refinement of the three mountings with per-hold pose
-deviations (see :mod:`olearm.calibration_fit`, which uses these).
+rotation by Wahba/Kabsch, then the joint refinement of the three mountings with per-hold pose
+deviations (:mod:`olearm.calibration_bundle`); :mod:`olearm.calibration_fit` uses these.
 """
 
 from __future__ import annotations
@@ -9,18 +9,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.calibration_bundle import HOLD_DIRECTION_SD_DEG, bundle, gravity
 from olearm.errors import CalibrationError
 from olearm.model import ArmModel
 
 __all__ = ["HOLD_DIRECTION_SD_DEG", "ChainFit", "fit_chain", "rms"]
-
-HOLD_DIRECTION_SD_DEG = 0.7
-"""Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
 
 
 def rms(x: np.ndarray) -> float:
@@ -111,87 +108,6 @@ def _fit_module(
     return sol.x[:3], _gain(sol.x, sym), R, sd[:3]
 
 
-def _gravity(arm: ArmModel, q: np.ndarray) -> np.ndarray:
-    """Unit specific force at rest per hold and module, R_world_sensorᵀ·e_z, (n, 3, 3)."""
-    return np.array([[T[2, :3] for T in arm.frame_placements(qi, SENSOR_FRAMES)] for qi in q])
-
-
-def _gravity_jac(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit gravity (3, 3) per module at q and its derivative (3, 3, nq) [1/rad]."""
-    m, d = arm.model, arm.data
-    pin.computeJointJacobians(m, d, q)
-    pin.updateFramePlacements(m, d)
-    u, du = np.empty((3, 3)), np.empty((3, 3, q.size))
-    for k, f in enumerate(SENSOR_FRAMES):
-        fid = arm.frame_id(f)
-        R = np.asarray(d.oMf[fid].rotation)
-        w = pin.getFrameJacobian(m, d, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:, :]
-        u[k] = R[2]
-        du[k] = R.T @ (_hat(np.array([0.0, 0.0, 1.0])) @ w)  # d(Rᵀe_z)/dq = Rᵀ [e_z]x ω
-    return u, du
-
-
-def _hat(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _right_jacobian(phi: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(phi))
-    K = _hat(phi)
-    if th < 1e-8:
-        return np.eye(3) - 0.5 * K
-    return np.eye(3) - (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
-
-
-def _bundle(
-    arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, v: np.ndarray, R0: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mountings of all modules with per-hold joint deviations (prior SD q_sd).
-
-    Minimises Σ |R_k v_nk - u_k(q_n + Δq_n)|²/σ² + Σ (Δq_n/q_sd_n)² over the mountings
-    R_k = R0_k·exp(δ_k) and the deviations Δq_n (σ = HOLD_DIRECTION_SD_DEG).
-
-    Args:
-        arm: arm model.
-        q_ref: reference joint vectors (n, nq) [rad].
-        q_sd: their prior SDs (n, nq) [rad].
-        v: corrected unit gravity per hold in each true module frame (n, 3, 3).
-        R0: initial mountings (3, 3, 3).
-
-    Returns:
-        Mountings (3, 3, 3), their SD per axis (3, 3) [rad], joint deviations (n, nq) [rad].
-    """
-    n, nq = q_ref.shape
-    sig = math.radians(HOLD_DIRECTION_SD_DEG)
-
-    def mounts(p: np.ndarray) -> np.ndarray:
-        return np.einsum("kij,kjl->kil", R0, Rotation.from_rotvec(p[:9].reshape(3, 3)).as_matrix())
-
-    def resid(p: np.ndarray) -> np.ndarray:
-        dq = p[9:].reshape(n, nq)
-        d = np.einsum("kij,nkj->nki", mounts(p), v) - _gravity(arm, q_ref + dq)
-        return np.concatenate([d.ravel() / sig, (dq / q_sd).ravel()])
-
-    def jac(p: np.ndarray) -> np.ndarray:
-        R = mounts(p)
-        Jr = [_right_jacobian(p[3 * k : 3 * k + 3]) for k in range(3)]
-        dq = p[9:].reshape(n, nq)
-        J = np.zeros((9 * n + nq * n, 9 + nq * n))
-        for i in range(n):
-            _, du = _gravity_jac(arm, q_ref[i] + dq[i])
-            for k in range(3):
-                rows = slice(9 * i + 3 * k, 9 * i + 3 * k + 3)
-                J[rows, 3 * k : 3 * k + 3] = -R[k] @ _hat(v[i, k]) @ Jr[k] / sig
-                J[rows, 9 + nq * i : 9 + nq * (i + 1)] = -du[k] / sig
-        J[9 * n :, 9:] = np.diag(1.0 / q_sd.ravel())
-        return J
-
-    sol = least_squares(resid, np.zeros(9 + nq * n), jac=jac, method="lm")
-    cov = np.linalg.solve(sol.jac.T @ sol.jac, np.eye(sol.x.size)[:, :9])  # priors: SPD
-    sd = np.sqrt(np.diag(cov[:9])).reshape(3, 3)
-    return mounts(sol.x), sd, sol.x[9:].reshape(n, nq)
-
-
 @dataclass(frozen=True)
 class ChainFit:
     """The accelerometer fit of all three modules on one arm model.
@@ -238,7 +154,7 @@ def fit_chain(
         r_table: hold-mean readings of table holds (n_t, 3, 3) [g] (none if None).
     """
     rt = np.zeros((0, 3, 3)) if r_table is None else np.asarray(r_table, float)
-    u = _gravity(arm, q_ref)
+    u = gravity(arm, q_ref)
     fits = [
         _fit_module(f, r[:, k], u[:, k], accel_model, rt[:, k]) for k, f in enumerate(SENSOR_FRAMES)
     ]
@@ -252,8 +168,8 @@ def fit_chain(
     norm_mg = (np.linalg.norm(v, axis=2) - 1.0) * 1e3
     table_norm_mg = (np.linalg.norm(corrected(rt), axis=2) - 1.0) * 1e3
     v /= np.linalg.norm(v, axis=2, keepdims=True)
-    R, mount_sd, dq = _bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
-    d = np.einsum("kij,nkj->nki", R, v) - _gravity(arm, q_ref + dq)
+    R, mount_sd, dq = bundle(arm, q_ref, q_sd, v, np.array([f[2] for f in fits]))
+    d = np.einsum("kij,nkj->nki", R, v) - gravity(arm, q_ref + dq)
     sig = math.radians(HOLD_DIRECTION_SD_DEG)
     cost = float(np.sum(d**2) / sig**2 + np.sum((dq / q_sd) ** 2))
     return ChainFit(fits, v, norm_mg, table_norm_mg, R, mount_sd, dq, u, cost)
