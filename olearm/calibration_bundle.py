@@ -10,13 +10,12 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from olearm.arm_urdf import SENSOR_FRAMES
 from olearm.model import ArmModel
 
-__all__ = ["HOLD_DIRECTION_SD_DEG", "bundle", "gravity", "gravity_jac"]
+__all__ = ["HOLD_DIRECTION_SD_DEG", "MAX_ITERATIONS", "bundle", "gravity", "gravity_jac"]
 
 HOLD_DIRECTION_SD_DEG = 0.7
 """Assumed noise of a hold's mean gravity direction (soft-tissue wobble, noise) [deg]."""
@@ -54,13 +53,104 @@ def _right_jacobian(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) - (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
 
 
+def _mounts(R0: np.ndarray, dg: np.ndarray) -> np.ndarray:
+    """R_k = R0_k·exp(δ_k) for the 9 mounting parameters δ (3, 3, 3)."""
+    return np.einsum("kij,kjl->kil", R0, Rotation.from_rotvec(dg.reshape(3, 3)).as_matrix())
+
+
+def _residual(
+    arm: ArmModel, q_ref: np.ndarray, v: np.ndarray, R0: np.ndarray, dg: np.ndarray, dq: np.ndarray
+) -> np.ndarray:
+    """Direction residuals R_k v_nk − u_k(q_n + Δq_n) (n, 3, 3), not yet divided by σ."""
+    return np.einsum("kij,nkj->nki", _mounts(R0, dg), v) - gravity(arm, q_ref + dq)
+
+
+def _blocks(
+    arm: ArmModel, q_ref: np.ndarray, v: np.ndarray, R0: np.ndarray, dg: np.ndarray, dq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residuals (n, 3, 3) and their Jacobian blocks, not yet divided by σ.
+
+    Returns:
+        d: direction residuals (n, 3, 3), as :func:`_residual`.
+        A: d d_nk / d δ_k (n, 3, 3, 3): each module's rows depend on its own mounting only.
+        B: d d_nk / d Δq_n (n, 3, 3, nq): each hold's rows depend on its own deviation only.
+    """
+    n, nq = q_ref.shape
+    R = _mounts(R0, dg)
+    Jr = [_right_jacobian(dg[3 * k : 3 * k + 3]) for k in range(3)]
+    d, A, B = np.empty((n, 3, 3)), np.empty((n, 3, 3, 3)), np.empty((n, 3, 3, nq))
+    for i in range(n):
+        u, du = gravity_jac(arm, q_ref[i] + dq[i])
+        for k in range(3):
+            d[i, k] = R[k] @ v[i, k] - u[k]
+            A[i, k] = -R[k] @ _hat(v[i, k]) @ Jr[k]
+            B[i, k] = -du[k]
+    return d, A, B
+
+
+def _normal_equations(
+    d: np.ndarray, A: np.ndarray, B: np.ndarray, dq: np.ndarray, q_sd: np.ndarray, sig: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Blocks of JᵀJ and Jᵀr of the whitened problem: (H_gg, g_g, H_gl, H_ll, g_l)."""
+    n, nq = dq.shape
+    A, B, d = A / sig, B / sig, d / sig
+    H_gg, g_g = np.zeros((9, 9)), np.zeros(9)
+    H_gl = np.zeros((n, 9, nq))
+    for k in range(3):
+        c = slice(3 * k, 3 * k + 3)
+        H_gg[c, c] = np.einsum("nab,nac->bc", A[:, k], A[:, k])
+        g_g[c] = np.einsum("nab,na->b", A[:, k], d[:, k])
+        H_gl[:, c] = np.einsum("nab,nac->nbc", A[:, k], B[:, k])
+    Bf = B.reshape(n, 9, nq)
+    H_ll = np.einsum("nab,nac->nbc", Bf, Bf)
+    H_ll[:, np.arange(nq), np.arange(nq)] += 1.0 / q_sd**2
+    g_l = np.einsum("nab,na->nb", Bf, d.reshape(n, 9)) + dq / q_sd**2
+    return H_gg, g_g, H_gl, H_ll, g_l
+
+
+def _schur_step(
+    H_gg: np.ndarray,
+    g_g: np.ndarray,
+    H_gl: np.ndarray,
+    H_ll: np.ndarray,
+    g_l: np.ndarray,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt step (H + λ·diag H)·Δ = −g, the deviations eliminated hold by hold.
+
+    Returns:
+        Mounting step (9,), deviation step (n, nq), the reduced (Schur) matrix (9, 9).
+    """
+    nq = g_l.shape[1]
+    H_ll = H_ll.copy()
+    H_ll[:, np.arange(nq), np.arange(nq)] *= 1.0 + lam
+    S = H_gg + lam * np.diag(np.diag(H_gg))
+    X = np.linalg.solve(H_ll, np.concatenate([H_gl.transpose(0, 2, 1), g_l[:, :, None]], 2))
+    S = S - np.einsum("nab,nbc->ac", H_gl, X[:, :, :9])
+    step_g = np.linalg.solve(S, -g_g + np.einsum("nab,nb->a", H_gl, X[:, :, 9]))
+    step_l = -X[:, :, 9] - np.einsum("nab,b->na", X[:, :, :9], step_g)
+    return step_g, step_l, S
+
+
+def _cost(d: np.ndarray, dq: np.ndarray, q_sd: np.ndarray, sig: float) -> float:
+    return float(np.sum(d**2) / sig**2 + np.sum((dq / q_sd) ** 2))
+
+
+MAX_ITERATIONS = 100
+"""Levenberg-Marquardt iterations of :func:`bundle` before it gives up."""
+
+
 def bundle(
     arm: ArmModel, q_ref: np.ndarray, q_sd: np.ndarray, v: np.ndarray, R0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mountings of all modules with per-hold joint deviations (prior SD q_sd).
 
     Minimises Σ |R_k v_nk - u_k(q_n + Δq_n)|²/σ² + Σ (Δq_n/q_sd_n)² over the mountings
-    R_k = R0_k·exp(δ_k) and the deviations Δq_n (σ = HOLD_DIRECTION_SD_DEG).
+    R_k = R0_k·exp(δ_k) and the deviations Δq_n (σ = HOLD_DIRECTION_SD_DEG), by
+    Levenberg-Marquardt on the normal equations with the deviations eliminated hold by hold
+    (Schur complement, as in bundle adjustment): a step costs O(n), where a dense solver
+    costs O(n³) (16 s for 170 holds). The mountings' covariance is the inverse of the
+    undamped reduced matrix at the optimum, that is the mounting block of (JᵀJ)⁻¹.
 
     Args:
         arm: arm model.
@@ -72,32 +162,27 @@ def bundle(
     Returns:
         Mountings (3, 3, 3), their SD per axis (3, 3) [rad], joint deviations (n, nq) [rad].
     """
-    n, nq = q_ref.shape
     sig = math.radians(HOLD_DIRECTION_SD_DEG)
-
-    def mounts(p: np.ndarray) -> np.ndarray:
-        return np.einsum("kij,kjl->kil", R0, Rotation.from_rotvec(p[:9].reshape(3, 3)).as_matrix())
-
-    def resid(p: np.ndarray) -> np.ndarray:
-        dq = p[9:].reshape(n, nq)
-        d = np.einsum("kij,nkj->nki", mounts(p), v) - gravity(arm, q_ref + dq)
-        return np.concatenate([d.ravel() / sig, (dq / q_sd).ravel()])
-
-    def jac(p: np.ndarray) -> np.ndarray:
-        R = mounts(p)
-        Jr = [_right_jacobian(p[3 * k : 3 * k + 3]) for k in range(3)]
-        dq = p[9:].reshape(n, nq)
-        J = np.zeros((9 * n + nq * n, 9 + nq * n))
-        for i in range(n):
-            _, du = gravity_jac(arm, q_ref[i] + dq[i])
-            for k in range(3):
-                rows = slice(9 * i + 3 * k, 9 * i + 3 * k + 3)
-                J[rows, 3 * k : 3 * k + 3] = -R[k] @ _hat(v[i, k]) @ Jr[k] / sig
-                J[rows, 9 + nq * i : 9 + nq * (i + 1)] = -du[k] / sig
-        J[9 * n :, 9:] = np.diag(1.0 / q_sd.ravel())
-        return J
-
-    sol = least_squares(resid, np.zeros(9 + nq * n), jac=jac, method="lm")
-    cov = np.linalg.solve(sol.jac.T @ sol.jac, np.eye(sol.x.size)[:, :9])  # priors: SPD
-    sd = np.sqrt(np.diag(cov[:9])).reshape(3, 3)
-    return mounts(sol.x), sd, sol.x[9:].reshape(n, nq)
+    dg, dq = np.zeros(9), np.zeros(q_ref.shape)
+    d, A, B = _blocks(arm, q_ref, v, R0, dg, dq)
+    cost, lam = _cost(d, dq, q_sd, sig), 1e-3
+    for _ in range(MAX_ITERATIONS):
+        eqs = _normal_equations(d, A, B, dq, q_sd, sig)
+        while True:
+            step_g, step_l, _ = _schur_step(*eqs, lam)
+            dg_new, dq_new = dg + step_g, dq + step_l
+            new_cost = _cost(_residual(arm, q_ref, v, R0, dg_new, dq_new), dq_new, q_sd, sig)
+            if new_cost <= cost or lam > 1e12:
+                break
+            lam *= 10.0
+        if new_cost > cost:  # no descent direction left: at the optimum
+            break
+        dg, dq, gain = dg_new, dq_new, cost - new_cost
+        cost, lam = new_cost, max(lam / 10.0, 1e-12)
+        d, A, B = _blocks(arm, q_ref, v, R0, dg, dq)
+        small = max(np.abs(step_g).max(), np.abs(step_l).max()) < 1e-12
+        if small or gain <= 1e-14 * cost:
+            break
+    *_, S = _schur_step(*_normal_equations(d, A, B, dq, q_sd, sig), 0.0)
+    sd = np.sqrt(np.diag(np.linalg.inv(S))).reshape(3, 3)
+    return _mounts(R0, dg), sd, dq
