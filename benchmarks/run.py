@@ -56,6 +56,17 @@ RUNS: dict[str, list[str]] = {
         "--session",
         "thorough",
     ],
+    "calibration_thorough_160_239": [
+        "bench",
+        "--json",
+        "--calibration",
+        "--subjects",
+        "80",
+        "--first-subject",
+        "160",
+        "--session",
+        "thorough",
+    ],
 }
 QUICK: dict[str, list[str]] = {
     "bench": ["bench", "--json", "--quick", "--methods", "ekf,paper", "--no-fitted"],

@@ -172,18 +172,19 @@ _THOROUGH_STATIC = tuple(_STATIC)
 THOROUGH_SESSION: tuple[str, ...] = (
     *(TABLE_POSE,) * TABLE_HOLDS,
     *_sweep("elbow_flexion", (0, 30, 60, 90, 120, 150, 120, 90, 60, 30, 0)) * 3,
-    *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)) * 2,
+    *_sweep("wrist_flexion", (0, 30, 60, 30, 0, -30, -60, -30, 0)) * 3,
     *_sweep("shoulder_plane", (0, 30, 60, 90, 120, 90, 60, 30, 0, -30, 0)) * 2,
-    *_DEVIATION_SWEEP * 2,
+    *_DEVIATION_SWEEP * 3,
     *_PRONATION_SWEEP * 2,
     *_THOROUGH_STATIC * 6,
 )
-"""The session for a study (183 holds, about 8 min with 1.5 s holds and 1 s moves, plus
-strapping the modules on): the table test, the elbow sweep three times, the other OLE
-gestures and the deviation and pronation gestures twice, every static pose of the library
-six times. The mountings need the many holds and the readings: a module's rotation about a
-joint axis that no reading pins is separated from that joint's pose error in each hold only
-by averaging over holds (docs/calibration.md)."""
+"""The session for a study (199 holds, about 9 min with 1.5 s holds and 1 s moves, plus
+strapping the modules on): the table test, the elbow, wrist and deviation sweeps three
+times, the shoulder and pronation sweeps twice, every static pose of the library six times.
+The hand's mounting needs the readings: about its flexion and deviation axes it is, to first
+order, an offset of that joint, which only goniometer readings pin; about the other axes a
+module's rotation is separated from each hold's pose error by averaging over holds
+(docs/calibration.md)."""
 
 SESSIONS: dict[str, tuple[tuple[str, ...], float, float]] = {
     "default": (DEFAULT_SESSION, 2.0, 1.5),

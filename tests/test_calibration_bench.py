@@ -20,7 +20,7 @@ def test_session_plans_use_library_poses() -> None:
     assert set(SESSIONS) == {"default", "thorough"}
     for poses, hold_s, move_s in SESSIONS.values():
         assert set(poses) <= set(POSES) and hold_s > 0 and move_s > 0
-    assert len(THOROUGH_SESSION) == 183 and len(DEFAULT_SESSION) == 80
+    assert len(THOROUGH_SESSION) == 199 and len(DEFAULT_SESSION) == 80
 
 
 def test_scoring_of_a_perfect_fit_is_zero() -> None:
