@@ -53,11 +53,12 @@ def simulate_session(
 
     The subject moves between the poses with minimum-jerk transitions of ``move_s`` and holds
     each for ``hold_s``; the actual pose of each hold is the nominal one plus N(0, pose_sd_deg)
-    per joint (clipped to the joint limits). Holds of an OLE gesture carry a goniometer reading
-    of that joint: the actual angle plus N(0, goniometer_sd_deg); so does every hold for each
-    joint of ``read_joints``. :data:`~olearm.calibration_session.TABLE_POSE` holds put the
-    modules on a table (faces, then edges; see :func:`_table_orientations`), with
-    ``TABLE_MOVE_S`` to turn them and to strap them on after the last.
+    per joint (clipped to the joint limits). Holds of an OLE or goniometer gesture carry a
+    goniometer reading of their joint (``Pose.read_joint``): the actual angle plus
+    N(0, goniometer_sd_deg); so does every hold for each joint of ``read_joints``.
+    :data:`~olearm.calibration_session.TABLE_POSE` holds put the modules on a table (faces,
+    then edges; see :func:`_table_orientations`), with ``TABLE_MOVE_S`` to turn them and to
+    strap them on after the last.
 
     Args:
         calibration_true: the subject's true calibration (as in its trials).
