@@ -17,6 +17,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+_THOROUGH = ["bench", "--json", "--calibration", "--session", "thorough"]
 RUNS: dict[str, list[str]] = {
     "bench": ["bench", "--json"],
     "bench_seed1": ["bench", "--json", "--methods", "ekf,smoother,paper", "--seed", "1"],
@@ -25,48 +26,10 @@ RUNS: dict[str, list[str]] = {
     "fixed_lag_seed1": ["bench", "--json", "--methods", "fixed_lag", "--no-fitted", "--seed", "1"],
     "fixed_lag_seed2": ["bench", "--json", "--methods", "fixed_lag", "--no-fitted", "--seed", "2"],
     "calibration_default": ["bench", "--json", "--calibration", "--subjects", "40"],
-    "calibration_thorough": [
-        "bench",
-        "--json",
-        "--calibration",
-        "--subjects",
-        "40",
-        "--session",
-        "thorough",
-    ],
-    "calibration_thorough_40_79": [
-        "bench",
-        "--json",
-        "--calibration",
-        "--subjects",
-        "40",
-        "--first-subject",
-        "40",
-        "--session",
-        "thorough",
-    ],
-    "calibration_thorough_80_159": [
-        "bench",
-        "--json",
-        "--calibration",
-        "--subjects",
-        "80",
-        "--first-subject",
-        "80",
-        "--session",
-        "thorough",
-    ],
-    "calibration_thorough_160_239": [
-        "bench",
-        "--json",
-        "--calibration",
-        "--subjects",
-        "80",
-        "--first-subject",
-        "160",
-        "--session",
-        "thorough",
-    ],
+    "calibration_thorough": [*_THOROUGH, "--subjects", "40"],
+    "calibration_thorough_40_79": [*_THOROUGH, "--subjects", "40", "--first-subject", "40"],
+    "calibration_thorough_80_159": [*_THOROUGH, "--subjects", "80", "--first-subject", "80"],
+    "calibration_thorough_160_239": [*_THOROUGH, "--subjects", "80", "--first-subject", "160"],
 }
 QUICK: dict[str, list[str]] = {
     "bench": ["bench", "--json", "--quick", "--methods", "ekf,paper", "--no-fitted"],
