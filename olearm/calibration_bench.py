@@ -6,7 +6,8 @@ session (:func:`olearm.calibration_sim.simulate_session`) of a named plan
 fits it, and the fit is scored against the truth:
 
 * OLE: angle error at held-out angles (more than 5° from every gesture angle, inside the
-  calibrated range), RMS per subject and pooled;
+  calibrated range), RMS per subject and pooled; and per subject over the held-out angles
+  between the outer gestures only (the calibrated range reaches past them);
 * accelerometer: mounting rotation error against the effective true mounting (the true
   ``R_model_sensor`` with the rotation part of the true cross-axis matrix folded in, which is
   what any fit can determine), its RMS per sensor axis next to the fit's own predicted SD,
@@ -50,15 +51,28 @@ def effective_mounting(true: SubjectCalibration, frame: str) -> np.ndarray:
 
 
 def held_out_ole_error_deg(
-    true: SubjectCalibration, fitted: SubjectCalibration, joint: str
+    true: SubjectCalibration, fitted: SubjectCalibration, joint: str, between: bool = False
 ) -> np.ndarray:
-    """Fitted-curve angle error at 400 held-out angles of one OLE joint [deg]."""
+    """Fitted-curve angle error at held-out angles of one OLE joint [deg].
+
+    Args:
+        true: the true calibration.
+        fitted: the fitted one.
+        joint: OLE joint name.
+        between: take the 400 angles between the outer gesture angles instead of over the
+            whole calibrated range (which reaches past them to the extreme readings).
+
+    Returns:
+        The errors at those of the 400 angles more than HELD_OUT_GAP_DEG from every gesture.
+    """
     from olearm.calibration_session import GESTURE_ANGLES_DEG
 
     sensor = fitted.ole[joint]
     if sensor.table is None:
         raise OlearmError(f"the fitted {joint} OLE has no scale-factor table")
-    a = np.linspace(sensor.table.alpha_c[0], sensor.table.alpha_c[-1], 400)
+    g = np.deg2rad(GESTURE_ANGLES_DEG[joint])
+    ends = (g.min(), g.max()) if between else (sensor.table.alpha_c[0], sensor.table.alpha_c[-1])
+    a = np.linspace(ends[0], ends[1], 400)
     gap = np.abs(np.rad2deg(a)[:, None] - np.array(GESTURE_ANGLES_DEG[joint])[None, :])
     a = a[gap.min(axis=1) > HELD_OUT_GAP_DEG]
     t = true.ole[joint]
@@ -79,6 +93,7 @@ def _one_subject(s: int, session: str) -> dict[str, object]:
     cal, rep = calibrate(CalibrationSession(rec, tuple(holds), "sim", "sim"), lengths=true.lengths)
     fit_s = time.perf_counter() - t0
     ole = {j: held_out_ole_error_deg(true, cal, j) for j in cal.ole}
+    between = {j: held_out_ole_error_deg(true, cal, j, between=True) for j in cal.ole}
     accel = {}
     for f, a in cal.accel.items():
         t = true.accel[f]
@@ -89,7 +104,13 @@ def _one_subject(s: int, session: str) -> dict[str, object]:
             "bias_mg": np.abs(a.errors.bias_g - t.errors.bias_g) * 1e3,
             "scale_pct": np.abs(a.errors.scale - t.errors.scale) * 100,
         }
-    return {"ole": ole, "accel": accel, "fit_s": fit_s, "duration_s": float(holds[-1].t_end)}
+    return {
+        "ole": ole,
+        "ole_between": between,
+        "accel": accel,
+        "fit_s": fit_s,
+        "duration_s": float(holds[-1].t_end),
+    }
 
 
 def _summary(res: list[dict[str, object]]) -> dict[str, object]:
@@ -97,10 +118,13 @@ def _summary(res: list[dict[str, object]]) -> dict[str, object]:
     for j in res[0]["ole"]:  # type: ignore[attr-defined]
         per = [r["ole"][j] for r in res]  # type: ignore[index]
         rms = [float(np.sqrt(np.mean(e**2))) for e in per]
+        rms_b = [float(np.sqrt(np.mean(r["ole_between"][j] ** 2))) for r in res]  # type: ignore[index]
         ole_out[j] = {
             "held_out_rms_deg_pooled": float(np.sqrt(np.mean(np.concatenate(per) ** 2))),
             "held_out_rms_deg_worst_subject": max(rms),
             "subjects_within_1deg": int(sum(v <= 1.0 for v in rms)),
+            "between_gestures_rms_deg_worst_subject": max(rms_b),
+            "between_gestures_subjects_within_1deg": int(sum(v <= 1.0 for v in rms_b)),
         }
     acc_out: dict[str, object] = {}
     for f in res[0]["accel"]:  # type: ignore[attr-defined]

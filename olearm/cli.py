@@ -219,12 +219,15 @@ def _calibration_table(c: dict[str, Any]) -> str:
     lines = [
         f"session {c['session']!r}: {c['holds']} holds, {c['session_duration_s']:.0f} s; "
         f"{c['subjects']} subjects; fit {c['fit_time_s_mean']:.2f} s each",
-        f"{'OLE joint':<16} {'held-out RMS':>12} {'worst':>7} {'<=1 deg':>8}",
+        f"{'OLE joint':<16} {'held-out RMS':>12} {'worst':>7} {'<=1 deg':>8}"
+        f" | between gestures: {'worst':>7} {'<=1 deg':>8}",
     ]
     for j, o in c["ole"].items():
         lines.append(
             f"{j:<16} {o['held_out_rms_deg_pooled']:>11.2f}° "
             f"{o['held_out_rms_deg_worst_subject']:>6.2f}° {o['subjects_within_1deg']:>8}"
+            f" | {'':>18}{o['between_gestures_rms_deg_worst_subject']:>6.2f}°"
+            f" {o['between_gestures_subjects_within_1deg']:>8}"
         )
     lines.append(f"{'module':<16} {'mount mean':>12} {'max':>7} {'<=1 deg':>8} {'bias max':>9}")
     for f, a in c["accel"].items():

@@ -31,6 +31,8 @@ def test_scoring_of_a_perfect_fit_is_zero() -> None:
         assert np.linalg.det(R) == pytest.approx(1.0)
     for j in true.ole:
         assert np.abs(calibration_bench.held_out_ole_error_deg(true, true, j)).max() < 1e-6
+        inner = calibration_bench.held_out_ole_error_deg(true, true, j, between=True)
+        assert 0 < inner.size < 400 and np.abs(inner).max() < 1e-6
 
 
 def test_effective_mounting_folds_in_the_rotation_of_the_cross_axis_matrix() -> None:
@@ -55,6 +57,8 @@ def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     assert 300 < res["session_duration_s"] < 315
     for o in res["ole"].values():
         assert 0 < o["held_out_rms_deg_pooled"] < 1.5
+        assert 0 < o["between_gestures_rms_deg_worst_subject"] < 1.5
+        assert o["between_gestures_subjects_within_1deg"] in (0, 1)
     for a in res["accel"].values():
         assert 0 < a["mounting_error_deg_max"] < 3.0 and a["bias_error_mg_max"] < 10
         assert len(a["mounting_error_rms_per_sensor_axis_deg"]) == 3
