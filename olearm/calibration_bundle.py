@@ -13,6 +13,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.errors import OlearmError
 from olearm.model import ArmModel
 
 __all__ = ["HOLD_DIRECTION_SD_DEG", "MAX_ITERATIONS", "bundle", "gravity", "gravity_jac"]
@@ -162,6 +163,11 @@ def bundle(
     Returns:
         Mountings (3, 3, 3), their SD per axis (3, 3) [rad], joint deviations (n, nq) [rad].
     """
+    for name, x in (("q_ref", q_ref), ("q_sd", q_sd), ("v", v), ("R0", R0)):
+        if not np.all(np.isfinite(x)):
+            raise OlearmError(f"mounting refinement: {name} has non-finite values")
+    if np.any(q_sd <= 0):
+        raise OlearmError("mounting refinement: the pose prior SDs q_sd must be > 0")
     sig = math.radians(HOLD_DIRECTION_SD_DEG)
     dg, dq = np.zeros(9), np.zeros(q_ref.shape)
     d, A, B = _blocks(arm, q_ref, v, R0, dg, dq)
@@ -175,7 +181,7 @@ def bundle(
             if new_cost <= cost or lam > 1e12:
                 break
             lam *= 10.0
-        if new_cost > cost:  # no descent direction left: at the optimum
+        if not new_cost <= cost:  # no descent direction left: at the optimum
             break
         dg, dq, gain = dg_new, dq_new, cost - new_cost
         cost, lam = new_cost, max(lam / 10.0, 1e-12)

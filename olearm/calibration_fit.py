@@ -26,6 +26,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from datetime import datetime, timezone
+from numbers import Real
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -296,7 +297,7 @@ def calibrate(
     if accel_model not in ACCEL_MODELS:
         raise OlearmError(f"accel_model must be one of {ACCEL_MODELS}, got {accel_model!r}")
     for name, sd in (("pose_sd_deg", pose_sd_deg), ("goniometer_sd_deg", goniometer_sd_deg)):
-        if not (isinstance(sd, (int, float)) and math.isfinite(sd) and sd > 0):
+        if isinstance(sd, bool) or not (isinstance(sd, Real) and math.isfinite(sd) and sd > 0):
             raise OlearmError(f"{name} must be a finite number > 0, got {sd!r}")
     if isinstance(ole_degree, bool) or not isinstance(ole_degree, int) or not 1 <= ole_degree <= 9:
         raise OlearmError(f"ole_degree must be an integer from 1 to 9, got {ole_degree!r}")

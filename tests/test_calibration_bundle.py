@@ -20,6 +20,7 @@ from olearm.calibration_bundle import (
     gravity_jac,
 )
 from olearm.calibration_session import POSES
+from olearm.errors import OlearmError
 from olearm.model import ArmModel
 
 ARM = ArmModel.default()
@@ -105,3 +106,12 @@ def test_bundle_equals_a_dense_least_squares_solve(seed: int) -> None:
     np.testing.assert_allclose(dq, sol.x[9:].reshape(n, nq), atol=1e-7)
     np.testing.assert_allclose(sd, np.sqrt(np.diag(cov)).reshape(3, 3), rtol=1e-5)
     assert np.all(sd > 0) and np.all(sd < math.radians(3.0))
+
+
+def test_bundle_refuses_non_finite_input_naming_it() -> None:
+    q_ref, q_sd, v, R0 = _problem(4, seed=5)
+    v[1, 2, 0] = np.nan
+    with pytest.raises(OlearmError, match="v has non-finite values"):
+        bundle(ARM, q_ref, q_sd, v, R0)
+    with pytest.raises(OlearmError, match="q_sd must be > 0"):
+        bundle(ARM, q_ref, np.zeros_like(q_sd), _problem(4, seed=5)[2], R0)

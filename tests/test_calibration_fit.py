@@ -204,7 +204,8 @@ def test_options_are_validated(fitted) -> None:
     for kw in ({"ole_fit": "spline"}, {"accel_model": "full"}, {"pose_sd_deg": 0.0}):
         with pytest.raises(OlearmError):
             calibrate(session, **kw)
-    for bad in (0.0, -1.0, float("nan"), float("inf"), "1"):
+    calibrate(session, pose_sd_deg=np.float32(3.0), goniometer_sd_deg=np.int64(1))
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "1", True):
         for name in ("pose_sd_deg", "goniometer_sd_deg"):
             with pytest.raises(OlearmError, match=f"{name} must be a finite number > 0"):
                 calibrate(session, **{name: bad})
