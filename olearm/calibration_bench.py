@@ -73,7 +73,7 @@ def held_out_ole_error_deg(
     g = np.deg2rad(GESTURE_ANGLES_DEG[joint])
     ends = (g.min(), g.max()) if between else (sensor.table.alpha_c[0], sensor.table.alpha_c[-1])
     a = np.linspace(ends[0], ends[1], 400)
-    gap = np.abs(np.rad2deg(a)[:, None] - np.array(GESTURE_ANGLES_DEG[joint])[None, :])
+    gap = np.rad2deg(np.abs(a[:, None] - g[None, :]))
     a = a[gap.min(axis=1) > HELD_OUT_GAP_DEG]
     t = true.ole[joint]
     counts = t.angle_to_displacement(a) * 1e3 / t.mm_per_count + t.zero_count

@@ -205,9 +205,7 @@ def _reference(
     for k, j in enumerate(OLE_JOINTS):
         c = JOINT_NAMES.index(j)
         for i, d in enumerate(data):
-            if j in d.hold.goniometer_deg:
-                sd[i, c] = math.radians(gonio_sd_deg)
-            else:
+            if j not in d.hold.goniometer_deg:  # read ones have the goniometer's SD already
                 q[i, c] = float(ole[j].counts_to_angle(d.count_mean[k], warn=False))
                 sd[i, c] = math.radians(OLE_HOLD_SD_DEG)
     return q, sd
