@@ -60,10 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"unknown run(s) {unknown}; known: {sorted(runs)}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    from olearm.recording import atomic_write_text
+    from olearm._files import atomic_write_text
 
     for name in names:
-        cmd = [sys.executable, "-m", "olearm.cli", *runs[name]]
+        cmd = [sys.executable, "-m", "olearm", *runs[name]]
         print(f"{name}: olearm {' '.join(runs[name])}", flush=True)
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:

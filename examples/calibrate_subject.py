@@ -21,15 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from olearm.anthropometry import SegmentLengths
-from olearm.calibration import SubjectCalibration
-from olearm.calibration_cli import main as calibrate_main
-from olearm.calibration_session import write_poses
-from olearm.calibration_sim import simulate_session
-from olearm.estimation.track import track
+from olearm.arm import SegmentLengths
+from olearm.calibration import SubjectCalibration, write_poses
+from olearm.cli.calibrate import main as calibrate_main
+from olearm.estimation import track
 from olearm.recording import read_recording, write_recording
-from olearm.simulate import sample_subject, simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.simulation import paper_protocol, sample_subject, simulate_session, simulate_trajectory
 
 HEIGHT_M = 1.72
 LABELS = ("plane", "elev", "rot", "elbow", "pron", "wflex", "wdev")

@@ -20,9 +20,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from olearm.arm import ArmModel
 from olearm.estimation import track_measurements
-from olearm.model import ArmModel
-from olearm.simulate import simulate_protocol
+from olearm.simulation import simulate_protocol
 from olearm.viz.plots import (
     PAPER_JOINTS,
     plot_estimate_vs_truth,

@@ -15,7 +15,7 @@ import numpy as np
 
 from olearm.estimation import track
 from olearm.recording import read_recording, write_recording
-from olearm.simulate import simulate_protocol
+from olearm.simulation import simulate_protocol
 
 
 def main() -> None:

@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import time
 
+from olearm.arm import ArmModel
 from olearm.estimation import track_measurements
-from olearm.model import ArmModel
-from olearm.simulate import simulate_protocol
+from olearm.simulation import simulate_protocol
 from olearm.viz import play
 
 

@@ -8,33 +8,45 @@ on first use)::
     olearm.SubjectCalibration, olearm.calibrate, olearm.load_calibration
     olearm.track, olearm.Estimate, olearm.EkfConfig, olearm.METHODS
     olearm.simulate_protocol, olearm.simulate_trajectory
+
+The subpackages, lowest layer first (a layer imports only those below it; see
+``docs/architecture.md``): ``arm``, ``sensors``, ``recording``, ``calibration``,
+``estimation``, ``mocap``, ``simulation``, ``stats``, ``network``, ``live``, ``viz``,
+``bench``, ``cli``.
 """
 
 from __future__ import annotations
 
 import importlib
+from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
+from olearm._imports import MOVED, MovedModuleFinder
 from olearm.errors import CalibrationError, FormatError, OlearmError, ShapeError, UnknownNameError
 
-__version__ = "0.1.0"
+try:
+    __version__ = version("olearm")
+except PackageNotFoundError:  # a source tree on sys.path without an install
+    __version__ = "0+unknown"
+
+MovedModuleFinder.install()
 
 _LAZY = {
-    "ArmModel": "olearm.model",
-    "SegmentLengths": "olearm.anthropometry",
-    "Recording": "olearm.recording",
-    "RecordingMeta": "olearm.recording",
-    "read_recording": "olearm.recording",
-    "write_recording": "olearm.recording",
-    "SubjectCalibration": "olearm.calibration",
-    "calibrate": "olearm.calibration_fit",
-    "load_calibration": "olearm.calibration_io",
-    "track": "olearm.estimation.track",
-    "METHODS": "olearm.estimation.track",
+    "ArmModel": "olearm.arm.model",
+    "SegmentLengths": "olearm.arm.anthropometry",
+    "Recording": "olearm.recording.model",
+    "RecordingMeta": "olearm.recording.model",
+    "read_recording": "olearm.recording.codec",
+    "write_recording": "olearm.recording.codec",
+    "SubjectCalibration": "olearm.calibration.subject",
+    "calibrate": "olearm.calibration.fit",
+    "load_calibration": "olearm.calibration.subject",
+    "track": "olearm.estimation.tracking",
+    "METHODS": "olearm.estimation.tracking",
     "Estimate": "olearm.estimation.estimate",
     "EkfConfig": "olearm.estimation.filter_model",
-    "simulate_protocol": "olearm.simulate",
-    "simulate_trajectory": "olearm.simulate",
+    "simulate_protocol": "olearm.simulation.synth",
+    "simulate_trajectory": "olearm.simulation.synth",
 }
 
 __all__ = [
@@ -62,25 +74,27 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from olearm.anthropometry import SegmentLengths
-    from olearm.calibration import SubjectCalibration
-    from olearm.calibration_fit import calibrate
-    from olearm.calibration_io import load_calibration
+    from olearm.arm.anthropometry import SegmentLengths
+    from olearm.arm.model import ArmModel
+    from olearm.calibration.fit import calibrate
+    from olearm.calibration.subject import SubjectCalibration, load_calibration
     from olearm.estimation.estimate import Estimate
     from olearm.estimation.filter_model import EkfConfig
-    from olearm.estimation.track import METHODS, track
-    from olearm.model import ArmModel
-    from olearm.recording import Recording, RecordingMeta, read_recording, write_recording
-    from olearm.simulate import simulate_protocol, simulate_trajectory
+    from olearm.estimation.tracking import METHODS, track
+    from olearm.recording.codec import read_recording, write_recording
+    from olearm.recording.model import Recording, RecordingMeta
+    from olearm.simulation.synth import simulate_protocol, simulate_trajectory
 
 
 def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'olearm' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value
+        return value
+    if f"olearm.{name}" in MOVED:  # an old module path used as an attribute: olearm.arm.model
+        return importlib.import_module(f"olearm.{name}")
+    raise AttributeError(f"module 'olearm' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:

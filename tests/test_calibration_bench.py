@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from olearm import calibration_bench
-from olearm.calibration_session import DEFAULT_SESSION, POSES, SESSIONS, THOROUGH_SESSION
-from olearm.cli import main
+from olearm.bench import calibration as calibration_bench
+from olearm.calibration.plans import DEFAULT_SESSION, POSES, SESSIONS, THOROUGH_SESSION
+from olearm.cli.app import main
 from olearm.errors import OlearmError
-from olearm.simulate import sample_subject
+from olearm.simulation.synth import sample_subject
 
 
 def test_session_plans_use_library_poses() -> None:

@@ -10,8 +10,9 @@ import pytest
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from olearm.arm_urdf import JOINTS
-from olearm.calibration_bundle import (
+from olearm.arm.model import ArmModel
+from olearm.arm.spec import JOINTS
+from olearm.calibration.bundle_adjustment import (
     HOLD_DIRECTION_SD_DEG,
     _blocks,
     _residual,
@@ -19,9 +20,8 @@ from olearm.calibration_bundle import (
     gravity,
     gravity_jac,
 )
-from olearm.calibration_session import POSES
+from olearm.calibration.plans import POSES
 from olearm.errors import OlearmError
-from olearm.model import ArmModel
 
 ARM = ArmModel.default()
 SIG = math.radians(HOLD_DIRECTION_SD_DEG)

@@ -9,15 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from olearm.calibration import SubjectCalibration
-from olearm.calibration_cli import main
-from olearm.calibration_io import load_calibration_report
-from olearm.calibration_session import read_poses, write_poses
-from olearm.calibration_sim import simulate_session
-from olearm.estimation.track import track
-from olearm.recording import write_recording
-from olearm.simulate import sample_subject, simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.calibration.session import read_poses, write_poses
+from olearm.calibration.subject import SubjectCalibration, load_calibration_report
+from olearm.cli.calibrate import main
+from olearm.estimation.tracking import track
+from olearm.recording.codec import write_recording
+from olearm.simulation.calibration_session import simulate_session
+from olearm.simulation.synth import sample_subject, simulate_trajectory
+from olearm.simulation.trajectory import paper_protocol
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "calibrate_subject.py"
 

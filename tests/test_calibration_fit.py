@@ -9,22 +9,21 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from olearm import CalibrationError
-from olearm.calibration import SubjectCalibration
-from olearm.calibration_bench import effective_mounting as _effective_mount
-from olearm.calibration_fit import calibrate, segment_lengths
-from olearm.calibration_session import (
+from olearm.bench.calibration import effective_mounting as _effective_mount
+from olearm.calibration.fit import calibrate, segment_lengths
+from olearm.calibration.plans import (
     DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
     POSES,
     SESSIONS,
     TABLE_POSE,
-    CalibrationSession,
-    PoseHold,
 )
-from olearm.calibration_session import GONIOMETER_GESTURE_ANGLES_DEG as GONIOMETER_GESTURES
-from olearm.calibration_sim import simulate_session
+from olearm.calibration.plans import GONIOMETER_GESTURE_ANGLES_DEG as GONIOMETER_GESTURES
+from olearm.calibration.session import CalibrationSession, PoseHold
+from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
-from olearm.simulate import sample_subject
+from olearm.simulation.calibration_session import simulate_session
+from olearm.simulation.synth import sample_subject
 
 
 @pytest.fixture(scope="module")

@@ -11,17 +11,15 @@ import numpy as np
 import pytest
 
 from olearm import CalibrationError, FormatError
-from olearm.calibration import SubjectCalibration
-from olearm.calibration_io import (
-    FORMAT,
-    VERSION,
-    CalibrationFileError,
+from olearm.calibration.io import FORMAT, VERSION, CalibrationFileError
+from olearm.calibration.subject import (
+    SubjectCalibration,
     calibration_to_dict,
     load_calibration,
     load_calibration_report,
     save_calibration,
 )
-from olearm.simulate import sample_subject
+from olearm.simulation.synth import sample_subject
 
 
 @pytest.fixture()

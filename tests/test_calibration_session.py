@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from olearm import FormatError, OlearmError
-from olearm.arm_urdf import JOINT_NAMES, JOINTS, OLE_JOINTS
-from olearm.calibration_fit import REQUIRED_POSES
-from olearm.calibration_session import (
+from olearm.arm.spec import JOINT_NAMES, JOINTS, OLE_JOINTS
+from olearm.calibration.fit import REQUIRED_POSES
+from olearm.calibration.plans import (
     DEFAULT_SESSION,
     GESTURE_ANGLES_DEG,
     GONIOMETER_GESTURE_ANGLES_DEG,
@@ -22,13 +22,10 @@ from olearm.calibration_session import (
     TABLE_HOLDS,
     TABLE_MOVE_S,
     TABLE_POSE,
-    PoseHold,
-    parse_poses,
-    read_poses,
-    write_poses,
 )
-from olearm.calibration_sim import simulate_session
-from olearm.simulate import sample_subject
+from olearm.calibration.session import PoseHold, parse_poses, read_poses, write_poses
+from olearm.simulation.calibration_session import simulate_session
+from olearm.simulation.synth import sample_subject
 
 HEADER = "t_start,t_end,pose,joint,angle_deg\n"
 
@@ -54,7 +51,7 @@ def test_goniometer_gestures_read_their_joint_where_gravity_sees_the_hand_turn()
     gestures of theirs); in the deviation gestures the hand's z axis, which lies along the
     deviation axis, is horizontal, so a hand mounting rotation about it moves the gravity the
     module reads (with z vertical, as palm down, it would not)."""
-    from olearm.model import ArmModel
+    from olearm.arm.model import ArmModel
 
     for joint, angles in GONIOMETER_GESTURE_ANGLES_DEG.items():
         gestures = [p for p in POSES.values() if p.read_joint == joint]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from olearm.cli import main
+from olearm.cli.app import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,7 +109,7 @@ def test_bench_quick_writes_the_json_contract(
 
 
 def test_bench_seed_redraws_the_simulated_data() -> None:
-    from olearm.bench import run_bench
+    from olearm.bench.tracking import run_bench
 
     def rmse(seed: int | None) -> list[float]:
         res = run_bench(quick=True, methods=("paper",), fitted=False, seed=seed)

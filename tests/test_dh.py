@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from olearm import OlearmError
-from olearm.dh import DHRow, dh_urdf_string, table_i, transform
-from olearm.model import ArmModel
+from olearm.arm.dh import DHRow, dh_urdf_string, table_i, transform
+from olearm.arm.model import ArmModel
 
 
 def _rot_z(t: float) -> np.ndarray:

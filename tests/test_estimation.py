@@ -10,15 +10,15 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from olearm import OlearmError, UnknownNameError
+from olearm.arm.model import ArmModel
 from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
 from olearm.estimation.filter_model import FilterModel
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.measurement import SensorModel
-from olearm.model import ArmModel
-from olearm.recording import Recording, RecordingMeta
-from olearm.simulate import SensorErrorModel, simulate_trajectory
-from olearm.trajectory import JointTrajectory, min_jerk, paper_protocol
+from olearm.recording.model import Recording, RecordingMeta
+from olearm.simulation.synth import SensorErrorModel, simulate_trajectory
+from olearm.simulation.trajectory import JointTrajectory, min_jerk, paper_protocol
 
 IDEAL = SensorErrorModel.ideal()
 
@@ -339,7 +339,7 @@ def test_bad_input_to_track() -> None:
     with pytest.raises(OlearmError, match="empty"):
         track(Recording({}, RecordingMeta()))
     with pytest.raises(OlearmError, match="human arm"):
-        from olearm.dh import table_i
+        from olearm.arm.dh import table_i
 
         track(sim.recording, arm=ArmModel.from_dh(table_i(0, 0.3, 0, 0.25)))
     meas = sim.truth.calibration.apply(sim.recording)

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from olearm import OlearmError
+from olearm.arm.model import ArmModel
 from olearm.estimation.ekf import run_ekf
 from olearm.estimation.smoother import fixed_lag_smooth
-from olearm.live import LiveTracker, run_live
-from olearm.model import ArmModel
-from olearm.recording import read_recording
-from olearm.simulate import simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.live.run import run_live
+from olearm.live.tracker import LiveTracker
+from olearm.recording.codec import read_recording
+from olearm.simulation.synth import simulate_trajectory
+from olearm.simulation.trajectory import paper_protocol
 
 
 @pytest.fixture(scope="module")

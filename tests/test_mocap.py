@@ -9,8 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
-from olearm.mocap import (
-    MarkerData,
+from olearm.mocap.markers import (
     RigidCluster,
     differentiate,
     fill_gaps,
@@ -18,9 +17,9 @@ from olearm.mocap import (
     find_gaps,
     functional_joint_centre,
     lowpass,
-    read_vicon_csv,
     reconstruct,
 )
+from olearm.mocap.vicon import MarkerData, read_vicon_csv
 
 RAW = Path(__file__).parent / "data" / "ue_adl_raw"
 EXCERPT = RAW / "ADL001DR1_excerpt.csv"

@@ -9,10 +9,11 @@ import pytest
 import yourdfpy
 
 from olearm import OlearmError, ShapeError, UnknownNameError
-from olearm.anthropometry import SegmentLengths
-from olearm.arm_urdf import JOINT_NAMES, SENSOR_FRAMES, arm_urdf_string
+from olearm.arm.anthropometry import SegmentLengths
+from olearm.arm.model import GRAVITY_WORLD, ArmModel
+from olearm.arm.spec import JOINT_NAMES, SENSOR_FRAMES
+from olearm.arm.urdf import arm_urdf_string
 from olearm.estimation.measurement import SensorModel
-from olearm.model import GRAVITY_WORLD, ArmModel
 
 
 @pytest.fixture(scope="module")

@@ -12,13 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from olearm import FormatError, OlearmError
-from olearm.recording import (
-    HEADER,
-    Recording,
-    RecordingMeta,
-    read_recording,
-    write_recording,
-)
+from olearm.recording.codec import HEADER, read_recording, write_recording
+from olearm.recording.model import Recording, RecordingMeta
 
 GOOD = (
     "t,type,location,node,encoder,x,y,z\n"
@@ -183,7 +178,7 @@ def test_jittered_replies_keep_their_cycles() -> None:
 
 
 def test_accelerometer_range_follows_the_sidecar_device(tmp_path: Path) -> None:
-    from olearm.recording import DeviceConstants
+    from olearm.recording.model import DeviceConstants
 
     p = tmp_path / "r.csv"
     p.write_text(",".join(HEADER) + "\n0.0,D,shoulder,1,0,4096,0,0\n")

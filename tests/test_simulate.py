@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from olearm import OlearmError
-from olearm.simulate import SensorErrorModel, sample_subject, simulate_protocol, simulate_trajectory
-from olearm.trajectory import PROTOCOL_STEPS, min_jerk, paper_protocol
+from olearm.simulation.synth import (
+    SensorErrorModel,
+    sample_subject,
+    simulate_protocol,
+    simulate_trajectory,
+)
+from olearm.simulation.trajectory import PROTOCOL_STEPS, min_jerk, paper_protocol
 
 
 def test_protocol_shape_and_variability() -> None:
@@ -51,7 +56,7 @@ def test_ideal_sensors_read_the_truth() -> None:
     ole = np.rad2deg(meas.ole_angle - traj.q[:, [0, 3, 5]])
     assert np.abs(ole).max() < 0.1  # quantization only
     assert meas.present.all()
-    from olearm.model import ArmModel
+    from olearm.arm.model import ArmModel
 
     arm = ArmModel.default(lengths=sim.truth.calibration.lengths)
     f = np.array(

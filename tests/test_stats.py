@@ -14,16 +14,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from olearm.errors import OlearmError, ShapeError, UnknownNameError
-from olearm.stats import (
-    ICC_FORMS,
-    agreement,
-    icc,
-    range_of_motion,
-    reliability,
-    repeatability,
-    stack_trials,
-    time_normalise,
-)
+from olearm.stats.core import agreement, range_of_motion, reliability, repeatability
+from olearm.stats.intraclass import ICC_FORMS, icc
+from olearm.stats.normalise import stack_trials, time_normalise
 
 PINGOUIN_NAMES = {
     "1,1": "ICC(1,1)",

@@ -1,4 +1,4 @@
-"""Tests of olearm.study: loaders, the report and the ``olearm stats`` command."""
+"""Tests of olearm.stats.study: loaders, the report and the ``olearm stats`` command."""
 
 from __future__ import annotations
 
@@ -9,19 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from olearm.arm.spec import JOINT_NAMES
+from olearm.cli.stats import main
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
-from olearm.stats import reliability, repeatability
-from olearm.study import (
-    JOINT_NAMES,
-    UE_ADL_COLUMNS,
-    Study,
-    format_report,
-    load_estimates,
-    load_study,
-    load_ue_adl,
-    main,
-    report,
-)
+from olearm.stats.core import reliability, repeatability
+from olearm.stats.study import format_report, report
+from olearm.stats.study_io import UE_ADL_COLUMNS, load_estimates, load_study, load_ue_adl
+from olearm.stats.study_model import Study
 
 DATA = Path(__file__).parent / "data" / "ue_adl_small"
 UPSTREAM_HEADER = [

@@ -11,14 +11,15 @@ import numpy as np
 import pytest
 
 from olearm import OlearmError
-from olearm.cli import main
+from olearm.arm.model import ArmModel
+from olearm.cli.app import main
 from olearm.estimation import EkfConfig, track, track_measurements
 from olearm.estimation.ekf import run_ekf
 from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
-from olearm.model import ArmModel
-from olearm.recording import Recording, write_recording
-from olearm.simulate import simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.recording.codec import write_recording
+from olearm.recording.model import Recording
+from olearm.simulation.synth import simulate_trajectory
+from olearm.simulation.trajectory import paper_protocol
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +168,7 @@ def test_track_cli_refuses_bad_outputs_and_checks_the_arm_when_viewing(
     assert "is the input recording" in capsys.readouterr().err and rec.read_bytes() == before
     assert main(["track", str(rec), "-o", str(tmp_path), "--quiet"]) == 2
     assert "is a directory" in capsys.readouterr().err
-    from olearm.calibration import SubjectCalibration
+    from olearm.calibration.subject import SubjectCalibration
 
     left = tmp_path / "left.json"
     SubjectCalibration.nominal(side="left").save(left)

@@ -1,4 +1,4 @@
-"""Tests of olearm.ue_adl: joint chain, IK, shipped UE_ADL data, raw processing."""
+"""Tests of olearm.mocap.ue_adl: joint chain, IK, shipped UE_ADL data, raw processing."""
 
 from __future__ import annotations
 
@@ -8,24 +8,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from olearm.anthropometry import SegmentLengths
+from olearm.arm.anthropometry import SegmentLengths
+from olearm.arm.spec import JOINT_NAMES, SEGMENTS
 from olearm.errors import OlearmError, ShapeError, UnknownNameError
-from olearm.mocap import differentiate, lowpass
-from olearm.ue_adl import (
-    JOINT_LIMITS_DEG,
-    JOINT_NAMES,
-    R_LAB_THORAX,
-    SEGMENTS,
-    MocapTrial,
-    available_trials,
-    fit_joint_angles,
-    load_trial,
-    process_trial,
-    read_adlinfo,
-    save_trial,
-    segment_rotations,
-    sensor_points,
-)
+from olearm.mocap.ik import JOINT_LIMITS_DEG, fit_joint_angles, segment_rotations, sensor_points
+from olearm.mocap.markers import differentiate, lowpass
+from olearm.mocap.trial import MocapTrial, available_trials, load_trial, save_trial
+from olearm.mocap.ue_adl import R_LAB_THORAX, process_trial, read_adlinfo
 
 RAW = Path(__file__).parent / "data" / "ue_adl_raw"
 SHARED = Path("/work/shared/data/ue_adl")
@@ -198,7 +187,7 @@ def test_shipped_trials() -> None:
 
 
 def test_save_load_round_trip(tmp_path: Path) -> None:
-    from olearm.mocap_trial import _load_npz
+    from olearm.mocap.trial import _load_npz
 
     tr = load_trial("ADL001FR1")
     save_trial(tr, tmp_path / "x.npz", dtype=np.float64)
@@ -242,9 +231,10 @@ def test_process_reproduces_shipped() -> None:
 
 
 def test_scipy_convention_matches_the_pinocchio_model() -> None:
-    """olearm.mocap_ik (scipy, used to fit the real clips) and ArmModel agree."""
-    from olearm.mocap_ik import JOINT_LIMITS_DEG, JOINT_NAMES, segment_rotations
-    from olearm.model import ArmModel
+    """olearm.mocap.ik (scipy, used to fit the real clips) and ArmModel agree."""
+    from olearm.arm.model import ArmModel
+    from olearm.arm.spec import JOINT_NAMES
+    from olearm.mocap.ik import JOINT_LIMITS_DEG, segment_rotations
 
     arm = ArmModel.default()
     assert tuple(JOINT_NAMES) == arm.joint_names
@@ -263,7 +253,7 @@ def test_scipy_convention_matches_the_pinocchio_model() -> None:
 
 def test_carrying_angle_is_recovered_from_orientations() -> None:
     """A smooth motion made with a 9° carrying angle, 0.6° orientation noise: the fit finds it."""
-    from olearm.mocap_ik import fit_carrying_angle, fit_joint_angles
+    from olearm.mocap.ik import fit_carrying_angle, fit_joint_angles
 
     rng = np.random.default_rng(43)
     n = 200

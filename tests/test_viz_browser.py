@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from olearm.estimation.track import track_measurements
-from olearm.model import ArmModel
-from olearm.simulate import simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.arm.model import ArmModel
+from olearm.estimation.tracking import track_measurements
+from olearm.simulation.synth import simulate_trajectory
+from olearm.simulation.trajectory import paper_protocol
 from olearm.viz import ArmViewer, LiveViewer, play
 from olearm.viz.arrows import hold_last_valid
 from olearm.viz.browser import changed_pixels, find_chromium, screenshot

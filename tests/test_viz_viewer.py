@@ -10,15 +10,16 @@ import numpy as np
 import pytest
 
 from olearm import OlearmError, ShapeError, UnknownNameError
-from olearm.arm_urdf import JOINT_NAMES, SENSOR_FRAMES
+from olearm.arm.model import ArmModel
+from olearm.arm.spec import JOINT_NAMES, SENSOR_FRAMES
+from olearm.cli.view import main_view
 from olearm.estimation.estimate import Estimate
-from olearm.estimation.track import track_measurements
-from olearm.model import ArmModel
-from olearm.simulate import Simulation, simulate_trajectory
-from olearm.trajectory import paper_protocol
+from olearm.estimation.tracking import track_measurements
+from olearm.simulation.synth import Simulation, simulate_trajectory
+from olearm.simulation.trajectory import paper_protocol
 from olearm.viz import ArmViewer, LiveViewer, Motion, as_motion, play, read_motion_csv, show
 from olearm.viz.arrows import arrow_placements, hold_last_valid
-from olearm.viz.cli import main_view, write_demo_outputs
+from olearm.viz.demo import write_demo_outputs
 
 DEG = np.pi / 180
 

@@ -30,30 +30,25 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from olearm.mocap import (  # noqa: E402
-    differentiate,
-    functional_joint_centre,
-    lowpass,
-    read_vicon_csv,
-)
-from olearm.mocap_trial import _load_npz  # noqa: E402
-from olearm.ue_adl import (  # noqa: E402
-    ACCEL_CUTOFF_HZ,
-    JOINT_LIMITS_DEG,
-    JOINT_NAMES,
-    R_LAB_THORAX,
-    SEGMENTS,
+from olearm.arm.spec import JOINT_NAMES, SEGMENTS  # noqa: E402
+from olearm.mocap.ik import JOINT_LIMITS_DEG, segment_rotations, sensor_points  # noqa: E402
+from olearm.mocap.markers import differentiate, functional_joint_centre, lowpass  # noqa: E402
+from olearm.mocap.trial import (  # noqa: E402
     MocapTrial,
+    _load_npz,
+    save_trial,
+)
+from olearm.mocap.ue_adl import (  # noqa: E402
+    ACCEL_CUTOFF_HZ,
+    R_LAB_THORAX,
     _arm_frames,
     _poses,
     calibrate_subject,
     read_adlinfo,
-    save_trial,
-    segment_rotations,
-    sensor_points,
     subject_carrying_angle,
     trial_from_markers,
 )
+from olearm.mocap.vicon import read_vicon_csv  # noqa: E402
 
 EXCERPT_TRIAL = "ADL001DR1"
 EXCERPT_START, EXCERPT_FRAMES = 150, 100

@@ -1,20 +1,115 @@
-"""Estimation: EKF, RTS smoother and the paper's method, behind :func:`track`."""
+"""Estimation: EKF, RTS smoother (full and fixed-lag) and the paper's method behind
+:func:`track`, the estimate and its files.
 
-from olearm.estimation.ekf import FilterRun, run_ekf
-from olearm.estimation.estimate import Estimate
-from olearm.estimation.filter_model import EkfConfig
-from olearm.estimation.paper import paper_method
-from olearm.estimation.smoother import rts_smooth
-from olearm.estimation.track import METHODS, track, track_measurements
+Names load their module on first use (``import olearm.estimation`` is cheap).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from olearm._imports import lazy_exports
+
+if TYPE_CHECKING:
+    from olearm.estimation.ekf import (
+        OLE_PLAUSIBLE_MARGIN_DEG,
+        EkfTracker,
+        FilterRun,
+        StepResult,
+        measurement_masks,
+        run_ekf,
+    )
+    from olearm.estimation.estimate import Estimate
+    from olearm.estimation.filter_model import PROCESS_MODELS, EkfConfig, FilterModel, Layout
+    from olearm.estimation.kalman import GatedEKF, GateResult, constant_acceleration, gate, singer
+    from olearm.estimation.kernels import (
+        accel_measurement_kernel,
+        clamp_to_limits,
+        sparse_predict,
+        symmetric_update,
+    )
+    from olearm.estimation.measurement import SensorModel
+    from olearm.estimation.naive import naive_update
+    from olearm.estimation.paper import paper_method
+    from olearm.estimation.smoother import FixedLagWindow, fixed_lag_smooth, rts_smooth
+    from olearm.estimation.start import initial_fit
+    from olearm.estimation.tracking import (
+        MAX_DUPLICATE_FRACTION,
+        METHODS,
+        prepare,
+        track,
+        track_measurements,
+    )
 
 __all__ = [
+    "MAX_DUPLICATE_FRACTION",
     "METHODS",
+    "OLE_PLAUSIBLE_MARGIN_DEG",
+    "PROCESS_MODELS",
     "EkfConfig",
+    "EkfTracker",
     "Estimate",
+    "FilterModel",
     "FilterRun",
+    "FixedLagWindow",
+    "GateResult",
+    "GatedEKF",
+    "Layout",
+    "SensorModel",
+    "StepResult",
+    "accel_measurement_kernel",
+    "clamp_to_limits",
+    "constant_acceleration",
+    "fixed_lag_smooth",
+    "gate",
+    "initial_fit",
+    "measurement_masks",
+    "naive_update",
     "paper_method",
+    "prepare",
     "rts_smooth",
     "run_ekf",
+    "singer",
+    "sparse_predict",
+    "symmetric_update",
     "track",
     "track_measurements",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "EkfConfig": ".filter_model",
+        "EkfTracker": ".ekf",
+        "Estimate": ".estimate",
+        "FilterModel": ".filter_model",
+        "FilterRun": ".ekf",
+        "FixedLagWindow": ".smoother",
+        "GateResult": ".kalman",
+        "GatedEKF": ".kalman",
+        "Layout": ".filter_model",
+        "MAX_DUPLICATE_FRACTION": ".tracking",
+        "METHODS": ".tracking",
+        "OLE_PLAUSIBLE_MARGIN_DEG": ".ekf",
+        "PROCESS_MODELS": ".filter_model",
+        "SensorModel": ".measurement",
+        "StepResult": ".ekf",
+        "accel_measurement_kernel": ".kernels",
+        "clamp_to_limits": ".kernels",
+        "constant_acceleration": ".kalman",
+        "fixed_lag_smooth": ".smoother",
+        "gate": ".kalman",
+        "initial_fit": ".start",
+        "measurement_masks": ".ekf",
+        "naive_update": ".naive",
+        "paper_method": ".paper",
+        "prepare": ".tracking",
+        "rts_smooth": ".smoother",
+        "run_ekf": ".ekf",
+        "singer": ".kalman",
+        "sparse_predict": ".kernels",
+        "symmetric_update": ".kernels",
+        "track": ".tracking",
+        "track_measurements": ".tracking",
+    },
+)

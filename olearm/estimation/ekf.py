@@ -16,18 +16,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from olearm.calibration import Measurements
+from olearm.arm.model import ArmModel
+from olearm.calibration.model import Measurements
 from olearm.errors import OlearmError
 from olearm.estimation.filter_model import EkfConfig, FilterModel, Layout
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.naive import naive_update
 from olearm.estimation.start import initial_fit
-from olearm.model import ArmModel
 
 __all__ = [
     "OLE_PLAUSIBLE_MARGIN_DEG",
-    "EkfConfig",
     "EkfTracker",
     "FilterRun",
     "StepResult",

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from olearm._files import atomic_write_text
 from olearm.errors import OlearmError, ShapeError, UnknownNameError
-from olearm.recording import atomic_write_text
 
 __all__ = ["Estimate"]
 
@@ -75,7 +75,7 @@ class Estimate:
         self, arm: object, frames: tuple[str, ...] = ("upper_arm", "forearm", "hand")
     ) -> dict[str, np.ndarray]:
         """R_world_segment over time for each named frame, (n, 3, 3) each."""
-        from olearm.model import ArmModel
+        from olearm.arm.model import ArmModel
 
         if not isinstance(arm, ArmModel):
             raise OlearmError("segment_orientations needs an ArmModel")

@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from olearm.arm_urdf import OLE_JOINTS
+from olearm.arm.model import ArmModel
+from olearm.arm.spec import OLE_JOINTS
 from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.kalman import constant_acceleration, singer
 from olearm.estimation.measurement import SensorModel
-from olearm.model import ArmModel
 
 __all__ = ["PROCESS_MODELS", "EkfConfig", "FilterModel", "Layout"]
 

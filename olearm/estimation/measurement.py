@@ -19,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.arm.model import GRAVITY_WORLD, ArmModel
+from olearm.arm.spec import SENSOR_FRAMES
 from olearm.estimation.kernels import accel_measurement_kernel
-from olearm.model import GRAVITY_WORLD, ArmModel
 
 __all__ = ["SensorModel"]
 

@@ -23,9 +23,9 @@ import numpy as np
 import pinocchio as pin
 from tqdm import tqdm
 
-from olearm.calibration import Measurements
+from olearm.arm.model import GRAVITY_WORLD, ArmModel
+from olearm.calibration.model import Measurements
 from olearm.estimation.estimate import Estimate
-from olearm.model import GRAVITY_WORLD, ArmModel
 from olearm.sensors.accel import STANDARD_GRAVITY, pitch_roll
 
 __all__ = ["paper_method"]

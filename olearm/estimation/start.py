@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from olearm.arm.model import ArmModel
 from olearm.estimation.filter_model import FilterModel
-from olearm.model import ArmModel
 
 __all__ = ["initial_fit"]
 

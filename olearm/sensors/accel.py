@@ -3,7 +3,7 @@
 Defaults are the paper's LIS3LV02DQ in its ±2 g, 12-bit mode: 1024 counts/g, readings
 from -2048 to +2047 counts, saturating at those rails. What it measures is specific force,
 f = R_world_sensorᵀ (a_world_sensor - g_world), in the sensor frame: +1 g along the axis
-pointing up when at rest (see :meth:`olearm.model.ArmModel.specific_force`).
+pointing up when at rest (see :meth:`olearm.arm.model.ArmModel.specific_force`).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 * :class:`LiveViewer`: rate-limited live display fed by the tracker's ``on_step``;
 * :mod:`olearm.viz.plots`: joint angles (Fig. 7), estimate vs truth with ±2σ, trial
   averages (Fig. 8), range and SD (Fig. 9), range of motion;
-* :mod:`olearm.viz.cli`: ``olearm view`` and the files of ``olearm demo --out``.
+* :mod:`olearm.cli.view`: ``olearm view`` and the files of ``olearm demo --out``.
 
 Names are imported on first use, so ``import olearm.viz`` loads neither meshcat nor
 matplotlib. See ``docs/viewer.md``.
@@ -14,11 +14,12 @@ matplotlib. See ``docs/viewer.md``.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from olearm._imports import lazy_exports
 
 if TYPE_CHECKING:
-    from olearm.viz.cli import main_view, write_demo_outputs
+    from olearm.viz.demo import PRIMARY_METHODS, DemoItem, write_demo_outputs
     from olearm.viz.live import LiveViewer
     from olearm.viz.motion import Motion, as_motion, read_motion_csv
     from olearm.viz.plots import (
@@ -35,12 +36,13 @@ if TYPE_CHECKING:
     from olearm.viz.viewer import ArmViewer
 
 __all__ = [
+    "PRIMARY_METHODS",
     "ArmViewer",
     "CameraView",
+    "DemoItem",
     "LiveViewer",
     "Motion",
     "as_motion",
-    "main_view",
     "play",
     "plot_estimate_vs_truth",
     "plot_joint_angles",
@@ -54,35 +56,27 @@ __all__ = [
     "write_demo_outputs",
 ]
 
-_HOME = {
-    "ArmViewer": "viewer",
-    "show": "quick",
-    "play": "quick",
-    "CameraView": "scene",
-    "LiveViewer": "live",
-    "Motion": "motion",
-    "as_motion": "motion",
-    "read_motion_csv": "motion",
-    "main_view": "cli",
-    "write_demo_outputs": "cli",
-    "plot_estimate_vs_truth": "plots",
-    "plot_joint_angles": "plots",
-    "plot_range_sd": "plots",
-    "plot_rom": "plots",
-    "plot_trial_averages": "plots",
-    "save_figure": "plots",
-    "trial_means": "plots",
-}
-
-
-def __getattr__(name: str) -> Any:
-    home = _HOME.get(name)
-    if home is None:
-        raise AttributeError(f"module 'olearm.viz' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"olearm.viz.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "ArmViewer": ".viewer",
+        "show": ".quick",
+        "play": ".quick",
+        "CameraView": ".scene",
+        "LiveViewer": ".live",
+        "Motion": ".motion",
+        "as_motion": ".motion",
+        "read_motion_csv": ".motion",
+        "PRIMARY_METHODS": ".demo",
+        "DemoItem": ".demo",
+        "write_demo_outputs": ".demo",
+        "plot_estimate_vs_truth": ".plots",
+        "plot_joint_angles": ".plots",
+        "plot_range_sd": ".plots",
+        "plot_rom": ".plots",
+        "plot_trial_averages": ".plots",
+        "save_figure": ".plots",
+        "trial_means": ".plots",
+    },
+    {"main_view": "olearm.cli.view"},
+)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from olearm.arm_urdf import SENSOR_FRAMES
+from olearm.arm.spec import SENSOR_FRAMES
 from olearm.errors import ShapeError
 
 __all__ = [

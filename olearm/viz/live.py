@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from olearm.arm.model import ArmModel
 from olearm.errors import OlearmError
-from olearm.model import ArmModel
 from olearm.viz.scene import CameraView
 from olearm.viz.viewer import ArmViewer
 

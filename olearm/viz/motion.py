@@ -2,8 +2,8 @@
 
 Everything that carries joint angles over time converts to a :class:`Motion` with
 :func:`as_motion`: an :class:`~olearm.estimation.Estimate`, a
-:class:`~olearm.trajectory.JointTrajectory`, a simulation's
-:class:`~olearm.simulate.Truth` or the whole :class:`~olearm.simulate.Simulation`.
+:class:`~olearm.simulation.trajectory.JointTrajectory`, a simulation's
+:class:`~olearm.simulation.synth.Truth` or the whole :class:`~olearm.simulation.synth.Simulation`.
 :func:`read_motion_csv` reads the angle CSVs that ``olearm track`` (``Estimate.to_csv``)
 and ``olearm simulate`` (``*.truth.csv``) write. Angles are radians inside, degrees in
 the files.

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from olearm._files import atomic_write
 from olearm.errors import OlearmError, ShapeError
-from olearm.viz._files import atomic_write
 from olearm.viz.motion import Motion, as_motion
 
 __all__ = [

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from olearm.model import ArmModel
+from olearm.arm.model import ArmModel
 from olearm.viz.viewer import ArmViewer
 
 __all__ = ["play", "show"]

@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from olearm.arm_urdf import SENSOR_FRAMES
+from olearm._files import atomic_write_text
+from olearm.arm.model import GRAVITY_WORLD, ArmModel
+from olearm.arm.spec import SENSOR_FRAMES
 from olearm.errors import OlearmError, ShapeError
-from olearm.model import GRAVITY_WORLD, ArmModel
-from olearm.viz._files import atomic_write_text
 from olearm.viz.arrows import (
     ARROW_COLORS,
     add_arrow,
@@ -212,7 +212,7 @@ class ArmViewer:
             q: joint angles [rad], (nq,), in the order of ``arm.joint_names``.
             truth_q: the ghost arm's joint angles [rad], (nq,); adds the ghost if needed.
             specific_force: measured specific force per module [m/s²], (3, 3), rows in
-                :data:`~olearm.arm_urdf.SENSOR_FRAMES` order, each in its sensor frame;
+                :data:`~olearm.arm.spec.SENSOR_FRAMES` order, each in its sensor frame;
                 drawn as arrows at the modules.
             gravity: also draw gravity at each module.
 

@@ -1,0 +1,196 @@
+"""Calibration files, the format's envelope: strict JSON reading and writing.
+
+What a :class:`~olearm.calibration.subject.SubjectCalibration` writes into the file is
+:mod:`olearm.calibration.subject`; this module knows the format name, its versions, how to
+read JSON refusing anything loose, and how to write it atomically.
+
+
+Format ``olearm-calibration`` version 2, units in the key names::
+
+    {"format": "olearm-calibration", "version": 2, "side": "right",
+     "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
+     "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
+     "carrying_angle_rad": 0.19198621771937624,
+     "ole": {"elbow_flexion": {"radius_m": 0.025, "mm_per_count": 0.02, "zero_count": -12.5,
+             "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
+     "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
+               "R_model_sensor": [[...]]}, ...},
+     "report": {...}}
+
+``carrying_angle_rad`` is the model's elbow carrying angle. Version 1 files (olearm before
+2026-12-13) are read too: they carried it as an optional ``carrying_angle_deg`` (0 if
+absent), whose conversion back to radians was off by an ulp for some angles. Floats are
+written by ``repr``, so a round trip gives the same values and the same bytes. Reading
+refuses, naming the key and what was expected: other formats or versions, missing, unknown
+or repeated keys, wrong types, NaN, infinite or out-of-range numbers, and values the
+calibration classes reject. Writes are atomic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from olearm._files import atomic_write_text
+from olearm.errors import CalibrationError, FormatError, OlearmError
+
+__all__ = [
+    "FORMAT",
+    "READ_VERSIONS",
+    "VERSION",
+    "CalibrationFileError",
+    "JsonReader",
+    "build",
+    "dumps",
+    "floats",
+    "read_json",
+    "write_json",
+]
+
+FORMAT = "olearm-calibration"
+VERSION = 2
+READ_VERSIONS = (1, 2)
+"""File versions this olearm reads (it writes :data:`VERSION`)."""
+
+
+class CalibrationFileError(FormatError, CalibrationError):
+    """A calibration file is unreadable (both a FormatError and a CalibrationError)."""
+
+
+def floats(a: np.ndarray) -> list[Any]:
+    """An array as (nested) lists of Python floats, for JSON."""
+    out: list[Any] = np.asarray(a, float).tolist()
+    return out
+
+
+class JsonReader:
+    """Typed access to a parsed JSON tree, with errors naming the key path."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, msg: str) -> CalibrationFileError:
+        return CalibrationFileError(msg, source=self.source, field=key or None)
+
+    def obj(self, d: Any, key: str, keys: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+        if not isinstance(d, dict):
+            raise self.fail(key, f"expected an object, got {type(d).__name__}")
+        for k in keys:
+            if k not in d:
+                raise self.fail(f"{key}.{k}" if key else k, "missing key")
+        extra = sorted(set(d) - set(keys) - set(optional))
+        if extra:
+            raise self.fail(key, f"unknown key(s) {extra}; expected {list(keys)}")
+        return d
+
+    def num(self, x: Any, key: str) -> float:
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise self.fail(key, f"expected a number, got {json.dumps(x)[:40]}")
+        try:
+            v = float(x)
+        except OverflowError:
+            raise self.fail(key, f"number out of range ({len(str(x))} digits)") from None
+        if not math.isfinite(v):
+            raise self.fail(key, f"expected a finite number, got {x}")
+        return v
+
+    def arr(self, x: Any, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        def conv(v: Any, k: str) -> Any:
+            if isinstance(v, list):
+                return [conv(e, f"{k}[{i}]") for i, e in enumerate(v)]
+            return self.num(v, k)
+
+        if not isinstance(x, list):
+            raise self.fail(key, f"expected an array, got {type(x).__name__}")
+        try:
+            a = np.array(conv(x, key), float)
+        except ValueError:
+            raise self.fail(key, "ragged array") from None
+        if shape is not None and a.shape != shape:
+            raise self.fail(key, f"expected shape {shape}, got {a.shape}")
+        if shape is None and (a.ndim != 1 or a.size < 2):
+            raise self.fail(key, f"expected a list of at least 2 numbers, got shape {a.shape}")
+        return a
+
+
+def build(rd: JsonReader, key: str, cls: Any, *args: Any) -> Any:
+    """``cls(*args)``, a refusal by the class reported as a file error at ``key``."""
+    try:
+        return cls(*args)
+    except OlearmError as exc:
+        raise rd.fail(key, str(exc)) from exc
+
+
+def dumps(x: Any, pad: str = "") -> str:
+    """JSON with lists of numbers on one line (matrices one row per line); floats by repr."""
+    inner = pad + "  "
+    if isinstance(x, dict):
+        if not x:
+            return "{}"
+        items = [f"{inner}{json.dumps(str(k))}: {dumps(v, inner)}" for k, v in x.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(x, list):
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in x):
+            return "[" + ", ".join(json.dumps(v, allow_nan=False) for v in x) + "]"
+        if not x:
+            return "[]"
+        return "[\n" + ",\n".join(inner + dumps(v, inner) for v in x) + "\n" + pad + "]"
+    return json.dumps(x, allow_nan=False)
+
+
+def read_json(path: str | Path) -> Any:
+    """Parse a JSON file strictly: UTF-8, finite numbers, no repeated keys, bounded nesting.
+
+    Raises:
+        CalibrationFileError: naming the file (and the line for a syntax error).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise CalibrationFileError("not UTF-8 text", source=str(p)) from None
+    except OSError as exc:
+        raise CalibrationFileError(f"cannot read: {exc.strerror}", source=str(p)) from exc
+    if not text.strip():
+        raise CalibrationFileError("file is empty", source=str(p), line=1)
+
+    def bad_constant(name: str) -> float:
+        raise CalibrationFileError(f"{name} is not allowed (numbers must be finite)", source=str(p))
+
+    def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in pairs:
+            if k in out:
+                raise CalibrationFileError(f"key {k!r} appears twice in one object", source=str(p))
+            out[k] = v
+        return out
+
+    try:
+        return json.loads(text, parse_constant=bad_constant, object_pairs_hook=unique_keys)
+    except RecursionError:
+        raise CalibrationFileError("nested too deeply to be a calibration", source=str(p)) from None
+    except json.JSONDecodeError as exc:
+        hint = " (file truncated?)" if exc.pos >= len(text.rstrip()) else ""
+        raise CalibrationFileError(
+            f"not valid JSON: {exc.msg} at column {exc.colno}{hint}", source=str(p), line=exc.lineno
+        ) from None
+
+
+def write_json(path: str | Path, d: Any) -> None:
+    """Write a JSON tree by :func:`dumps`, atomically.
+
+    Raises:
+        CalibrationError: a value JSON cannot carry exactly, or the file cannot be written.
+    """
+    try:
+        text = dumps(d)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f"cannot write calibration {path}: {exc}") from exc
+    try:
+        atomic_write_text(path, text + "\n")
+    except OSError as exc:
+        raise CalibrationError(f"cannot write calibration {path}: {exc.strerror}") from exc

@@ -1,0 +1,326 @@
+"""A subject's calibration: how raw counts become joint angles and specific forces, and
+its file.
+
+:class:`SubjectCalibration` holds, per OLE joint, an :class:`~olearm.sensors.ole.OleSensor`
+(zero offset, joint radius, eq. 3 table) and, per module, an
+:class:`~olearm.calibration.model.AccelCalibration`. :meth:`SubjectCalibration.apply` turns a
+recording into :class:`~olearm.calibration.model.Measurements` in the model's frames.
+
+The file, format ``olearm-calibration`` version 2 (the envelope and strict JSON reading are
+:mod:`olearm.calibration.io`), units in the key names::
+
+    {"format": "olearm-calibration", "version": 2, "side": "right",
+     "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
+     "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
+     "carrying_angle_rad": 0.19198621771937624,
+     "ole": {"elbow_flexion": {"radius_m": 0.025, "mm_per_count": 0.02, "zero_count": -12.5,
+             "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
+     "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
+               "R_model_sensor": [[...]]}, ...},
+     "report": {...}}
+
+``carrying_angle_rad`` is the model's elbow carrying angle. Version 1 files (olearm before
+2026-12-13) are read too: they carried it as an optional ``carrying_angle_deg`` (0 if
+absent), whose conversion back to radians was off by an ulp for some angles. Floats are
+written by ``repr``, so a round trip gives the same values and the same bytes. Reading
+refuses, naming the key and what was expected: other formats or versions, missing, unknown
+or repeated keys, wrong types, NaN, infinite or out-of-range numbers, and values the
+calibration classes reject. Writes are atomic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from olearm.arm.anthropometry import SegmentLengths
+from olearm.arm.spec import OLE_JOINTS, SENSOR_FRAMES
+from olearm.calibration.io import (
+    FORMAT,
+    READ_VERSIONS,
+    VERSION,
+    CalibrationFileError,
+    JsonReader,
+    build,
+    floats,
+    read_json,
+    write_json,
+)
+from olearm.calibration.model import NOMINAL_OLE_RADIUS_M, AccelCalibration, Measurements
+from olearm.calibration.report import CalibrationReport, json_ready
+from olearm.errors import OlearmError, UnknownNameError
+from olearm.recording.model import AlignedSamples, DeviceConstants, Recording
+from olearm.sensors.accel import AccelErrors
+from olearm.sensors.ole import OleSensor, ScaleFactorTable
+
+__all__ = [
+    "SubjectCalibration",
+    "calibration_from_dict",
+    "calibration_to_dict",
+    "load_calibration",
+    "load_calibration_report",
+    "save_calibration",
+]
+
+
+@dataclass(frozen=True)
+class SubjectCalibration:
+    """Everything needed to turn one subject's raw counts into SI measurements.
+
+    Attributes:
+        ole: OLE joint name -> sensor model.
+        accel: sensor frame name -> accelerometer calibration.
+        lengths: segment lengths [m].
+        side: "right" or "left".
+        provenance: where this calibration came from.
+    """
+
+    ole: dict[str, OleSensor]
+    accel: dict[str, AccelCalibration]
+    lengths: SegmentLengths = field(default_factory=SegmentLengths)
+    side: str = "right"
+    provenance: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for j in self.ole:
+            if j not in OLE_JOINTS:
+                raise UnknownNameError("OLE joint", j, list(OLE_JOINTS))
+        for f in self.accel:
+            if f not in SENSOR_FRAMES:
+                raise UnknownNameError("sensor frame", f, list(SENSOR_FRAMES))
+        missing = [j for j in OLE_JOINTS if j not in self.ole] + [
+            f for f in SENSOR_FRAMES if f not in self.accel
+        ]
+        if missing:
+            raise OlearmError(f"calibration lacks entries for {missing}")
+
+    @classmethod
+    def nominal(
+        cls,
+        lengths: SegmentLengths | None = None,
+        side: str = "right",
+        device: DeviceConstants | None = None,
+    ) -> SubjectCalibration:
+        """Uncalibrated defaults: nominal radii, SF = 1, zero at count 0, ideal accelerometers."""
+        dev = device or DeviceConstants()
+        return cls(
+            ole={j: OleSensor(NOMINAL_OLE_RADIUS_M[j], dev.ole_mm_per_count) for j in OLE_JOINTS},
+            accel={f: AccelCalibration() for f in SENSOR_FRAMES},
+            lengths=lengths or SegmentLengths(),
+            side=side,
+            provenance={"kind": "nominal"},
+        )
+
+    def save(
+        self, path: str | Path, report: CalibrationReport | Mapping[str, Any] | None = None
+    ) -> None:
+        """Write this calibration as JSON; see :func:`save_calibration`."""
+        save_calibration(self, path, report)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SubjectCalibration:
+        """Read a calibration JSON file; see :func:`load_calibration`."""
+        return load_calibration(path)
+
+    def apply(
+        self, rec: Recording | AlignedSamples, device: DeviceConstants | None = None
+    ) -> Measurements:
+        """Counts -> calibrated measurements on the polling grid.
+
+        Args:
+            rec: a recording (binned with its own rate) or already aligned samples.
+            device: device constants; the recording's own if None.
+
+        Returns:
+            The measurements.
+        """
+        if isinstance(rec, Recording):
+            dev = device or rec.meta.device
+            al = rec.aligned()
+        else:
+            dev = device or DeviceConstants()
+            al = rec
+        ole = np.full(al.encoder.shape, np.nan)
+        for k, j in enumerate(OLE_JOINTS):
+            ok = al.present[:, k]
+            ole[ok, k] = self.ole[j].counts_to_angle(al.encoder[ok, k])
+        f = np.full(al.accel.shape, np.nan)
+        spec = dev.accel
+        sat = np.zeros(al.present.shape, bool)
+        for k, name in enumerate(SENSOR_FRAMES):
+            ok = al.present[:, k]
+            counts = al.accel[ok, k, :]
+            f[ok, k, :] = self.accel[name].counts_to_model_frame(counts, spec.counts_per_g)
+            sat[ok, k] = np.any(spec.saturated(counts), axis=1)
+        return Measurements(al.t, ole, f, sat, al.present.copy())
+
+
+def calibration_to_dict(cal: SubjectCalibration) -> dict[str, Any]:
+    """The calibration as a JSON-ready dict (format version :data:`VERSION`)."""
+    ole: dict[str, Any] = {}
+    for j, s in cal.ole.items():
+        table = None
+        if s.table is not None:
+            table = {
+                "radius_m": float(s.table.radius_m),
+                "alpha_c_rad": floats(s.table.alpha_c),
+                "dx_c_m": floats(s.table.dx_c),
+            }
+        ole[j] = {
+            "radius_m": float(s.radius_m),
+            "mm_per_count": float(s.mm_per_count),
+            "zero_count": float(s.zero_count),
+            "table": table,
+        }
+    accel = {
+        f: {
+            "bias_g": floats(a.errors.bias_g),
+            "scale": floats(a.errors.scale),
+            "misalignment": floats(a.errors.misalignment),
+            "R_model_sensor": floats(a.R_model_sensor),
+        }
+        for f, a in cal.accel.items()
+    }
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "side": cal.side,
+        "provenance": {str(k): str(v) for k, v in cal.provenance.items()},
+        "segment_lengths_m": cal.lengths.as_dict(),
+        "carrying_angle_rad": cal.lengths.carrying_angle,
+        "ole": ole,
+        "accel": accel,
+    }
+
+
+def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibration:
+    """Rebuild a calibration from a parsed version-1 or -2 dict; see the module docstring."""
+    rd = JsonReader(source)
+    top: tuple[str, ...] = (
+        "format",
+        "version",
+        "side",
+        "provenance",
+        "segment_lengths_m",
+        "ole",
+        "accel",
+    )
+    if isinstance(d, dict) and d.get("format") != FORMAT:
+        raise rd.fail("format", f"expected {FORMAT!r}, got {d.get('format')!r}")
+    version = d.get("version") if isinstance(d, dict) else None
+    if isinstance(d, dict) and (type(version) is not int or version not in READ_VERSIONS):
+        raise rd.fail(
+            "version",
+            f"unsupported version {json.dumps(version)} (this olearm reads "
+            f"{' and '.join(map(str, READ_VERSIONS))})",
+        )
+    carry_key = "carrying_angle_rad" if version == VERSION else "carrying_angle_deg"
+    if version == VERSION:
+        top = (*top, carry_key)
+    d = rd.obj(d, "", top, optional=("report",) if version == VERSION else ("report", carry_key))
+    prov = d["provenance"]
+    if not isinstance(prov, dict) or not all(isinstance(v, str) for v in prov.values()):
+        raise rd.fail("provenance", "expected an object of strings")
+    names = ("upper_arm", "forearm", "hand", "shoulder_half_width")
+    sl = rd.obj(d["segment_lengths_m"], "segment_lengths_m", names)
+    try:
+        lengths = build(
+            rd, "segment_lengths_m", SegmentLengths,
+            *(rd.num(sl[k], f"segment_lengths_m.{k}") for k in names),
+        )  # fmt: skip
+        if carry_key in d:
+            carry = rd.num(d[carry_key], carry_key)
+            if carry_key.endswith("_deg"):
+                carry = math.radians(carry)
+            lengths = build(rd, carry_key, lambda c: replace(lengths, carrying_angle=c), carry)
+        ole = {}
+        od = rd.obj(d["ole"], "ole", OLE_JOINTS)
+        for j in OLE_JOINTS:
+            key = f"ole.{j}"
+            e = rd.obj(od[j], key, ("radius_m", "mm_per_count", "zero_count", "table"))
+            table = None
+            if e["table"] is not None:
+                t = rd.obj(e["table"], f"{key}.table", ("radius_m", "alpha_c_rad", "dx_c_m"))
+                a = rd.arr(t["alpha_c_rad"], f"{key}.table.alpha_c_rad")
+                dx = rd.arr(t["dx_c_m"], f"{key}.table.dx_c_m", a.shape)
+                table = build(
+                    rd,
+                    f"{key}.table",
+                    ScaleFactorTable,
+                    a,
+                    dx,
+                    rd.num(t["radius_m"], f"{key}.table.radius_m"),
+                )
+            ole[j] = build(
+                rd, key, OleSensor,
+                rd.num(e["radius_m"], f"{key}.radius_m"),
+                rd.num(e["mm_per_count"], f"{key}.mm_per_count"),
+                rd.num(e["zero_count"], f"{key}.zero_count"),
+                table,
+            )  # fmt: skip
+        accel = {}
+        ad = rd.obj(d["accel"], "accel", SENSOR_FRAMES)
+        for f in SENSOR_FRAMES:
+            key = f"accel.{f}"
+            e = rd.obj(ad[f], key, ("bias_g", "scale", "misalignment", "R_model_sensor"))
+            errors = build(
+                rd, key, AccelErrors,
+                rd.arr(e["bias_g"], f"{key}.bias_g", (3,)),
+                rd.arr(e["scale"], f"{key}.scale", (3,)),
+                rd.arr(e["misalignment"], f"{key}.misalignment", (3, 3)),
+            )  # fmt: skip
+            R = rd.arr(e["R_model_sensor"], f"{key}.R_model_sensor", (3, 3))
+            accel[f] = build(rd, f"{key}.R_model_sensor", AccelCalibration, errors, R)
+        side = d["side"]
+        if side not in ("right", "left"):
+            raise rd.fail("side", f"expected 'right' or 'left', got {side!r}")
+        return SubjectCalibration(ole, accel, lengths, side, dict(prov))
+    except CalibrationFileError:
+        raise
+    except OlearmError as exc:
+        raise CalibrationFileError(str(exc), source=source) from exc
+
+
+def save_calibration(
+    cal: SubjectCalibration,
+    path: str | Path,
+    report: CalibrationReport | Mapping[str, Any] | None = None,
+) -> None:
+    """Write a calibration (and optionally its quality report) as JSON, atomically.
+
+    Args:
+        cal: the calibration.
+        path: file to write; an existing file is replaced only once the new one is complete.
+        report: a :class:`CalibrationReport` or a JSON-ready mapping, stored under "report".
+
+    Raises:
+        CalibrationError: the calibration holds values JSON cannot carry exactly.
+    """
+    d = calibration_to_dict(cal)
+    if report is not None:
+        d["report"] = report.to_dict() if isinstance(report, CalibrationReport) else report
+        d["report"] = json_ready(d["report"])
+    write_json(path, d)
+
+
+def load_calibration(path: str | Path) -> SubjectCalibration:
+    """Read a calibration file written by :func:`save_calibration`.
+
+    Raises:
+        CalibrationFileError: unreadable, corrupt, truncated, other format or version,
+            missing or unknown keys, non-finite numbers or invalid values, naming the key.
+    """
+    return calibration_from_dict(read_json(path), str(path))
+
+
+def load_calibration_report(path: str | Path) -> dict[str, Any] | None:
+    """The quality report stored in a calibration file, or None."""
+    d = read_json(path)
+    rep = d.get("report") if isinstance(d, dict) else None
+    return rep if isinstance(rep, dict) else None

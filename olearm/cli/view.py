@@ -1,0 +1,81 @@
+"""``olearm view``: play joint angles in the meshcat viewer, or export animated HTML."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import webbrowser
+from collections.abc import Sequence
+
+from olearm.arm.model import ArmModel
+from olearm.errors import OlearmError
+from olearm.viz.motion import read_motion_csv
+from olearm.viz.viewer import ArmViewer
+
+__all__ = ["main_view"]
+
+
+def _view_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="olearm view",
+        description="Play joint angles (from 'olearm track') in the meshcat viewer, or "
+        "export them as one self-contained animated HTML file.",
+    )
+    p.add_argument("angles", help="angles CSV: t,<joint>_deg,... (as 'olearm track' writes)")
+    p.add_argument("--truth", help="true angles CSV (the .truth.csv of 'olearm simulate')")
+    p.add_argument("--html", help="write an animated HTML file instead of serving")
+    p.add_argument("--side", choices=["right", "left"], default="right", help="arm side")
+    p.add_argument("--fps", type=float, default=30.0, help="animation frame rate [Hz]")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (1: real time)")
+    p.add_argument("--once", action="store_true", help="play once instead of looping")
+    p.add_argument("--open", action="store_true", help="open the page in a web browser")
+    p.add_argument(
+        "--serve-for",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop serving after S seconds (default: until Ctrl-C)",
+    )
+    return p
+
+
+def main_view(argv: Sequence[str] | None = None) -> int:
+    """``olearm view angles.csv [--truth truth.csv] [--html out.html] ...``.
+
+    Without ``--html`` a meshcat server serves the animation until Ctrl-C (or
+    ``--serve-for`` seconds) and is then stopped.
+
+    Args:
+        argv: arguments after ``view``; ``sys.argv[1:]`` if None.
+
+    Returns:
+        Exit status: 0, or 2 on bad input or an unwritable file (the message on stderr).
+    """
+    args = _view_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        arm = ArmModel.default(args.side)
+        est = read_motion_csv(args.angles)
+        truth = read_motion_csv(args.truth, "truth") if args.truth else None
+        serve = args.html is None
+        with ArmViewer(arm, server=serve) as viewer:
+            n = viewer.animate(est, truth, fps=args.fps, loop=not args.once, speed=args.speed)
+            ghost = " with the truth as the ghost arm" if truth is not None else ""
+            if not serve:
+                viewer.save_html(args.html)
+                print(f"wrote {args.html}: {n} frames, {viewer.duration_s:.1f} s{ghost}")
+                return 0
+            url = str(viewer.url)
+            print(f"olearm view: {n} frames, {viewer.duration_s:.1f} s{ghost}; open {url}")
+            print("press Ctrl-C to stop", flush=True)
+            if args.open:
+                webbrowser.open(url, new=2)
+            deadline = None if args.serve_for is None else time.monotonic() + args.serve_for
+            while deadline is None or time.monotonic() < deadline:
+                time.sleep(0.1)
+        return 0
+    except (OlearmError, OSError) as exc:
+        print(f"olearm: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # the documented way to stop serving
+        return 0

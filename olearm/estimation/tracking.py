@@ -1,0 +1,161 @@
+"""``olearm.track``: recording -> joint state, by EKF, RTS smoother (full or fixed-lag) or the
+paper's method."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from olearm.arm.model import ArmModel
+from olearm.calibration.model import Measurements
+from olearm.calibration.subject import SubjectCalibration
+from olearm.errors import OlearmError, UnknownNameError
+from olearm.estimation.ekf import FilterRun, run_ekf
+from olearm.estimation.estimate import Estimate
+from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
+from olearm.recording.model import Recording
+
+__all__ = ["MAX_DUPLICATE_FRACTION", "METHODS", "prepare", "track", "track_measurements"]
+
+METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
+MAX_DUPLICATE_FRACTION = 0.1
+"""More replies than this fraction landing on a polling cycle the same node already filled
+(with no free cycle next to it) make :func:`track` refuse the recording: its ``rate_hz`` is
+not the real one. Fewer are what host timestamps do under load (a stall, then a burst);
+the later reply of a pair is kept and ``Estimate.counts["colliding_replies"]`` says how many
+were not."""
+
+
+def _counts(run: FilterRun) -> dict[str, int]:
+    names = [
+        "ole_shoulder",
+        "ole_elbow",
+        "ole_wrist",
+        "accel_upper_arm",
+        "accel_forearm",
+        "accel_hand",
+    ]
+    c = {f"gated_{n}": int(v) for n, v in zip(names, run.rejected.sum(axis=0), strict=True)}
+    for n, v in zip(("upper_arm", "forearm", "hand"), run.saturated_skipped, strict=True):
+        c[f"saturated_{n}"] = int(v)
+    for n, v in zip(names[:3], run.implausible_ole, strict=True):
+        c[f"implausible_{n}"] = int(v)
+    c["steps"] = int(run.t.size)
+    return c
+
+
+def track_measurements(
+    meas: Measurements,
+    arm: ArmModel,
+    method: str = "ekf",
+    config: EkfConfig | None = None,
+    *,
+    progress: bool = False,
+    on_step: Callable[[int, np.ndarray], None] | None = None,
+) -> Estimate:
+    """Track calibrated measurements (see :func:`track`)."""
+    if method not in METHODS:
+        raise UnknownNameError("method", method, list(METHODS))
+    nq = arm.nq
+    if method == "paper":
+        from olearm.estimation.paper import paper_method
+
+        return paper_method(meas, arm, progress=progress)
+    run = run_ekf(
+        meas,
+        arm,
+        config,
+        keep_covariances=method in ("smoother", "fixed_lag"),
+        naive=method == "ekf_naive",
+        progress=progress,
+        on_step=on_step,
+    )
+    x, sd = run.x, run.sd
+    if method == "smoother":
+        x, sd = rts_smooth(run, arm.lower, arm.upper)
+    elif method == "fixed_lag":
+        cfg = config or EkfConfig()
+        lag = round(cfg.fixed_lag_s / run.info["dt"])
+        x, sd = fixed_lag_smooth(run, lag, arm.lower, arm.upper)
+    return Estimate(
+        t=run.t,
+        q=x[:, :nq].copy(),
+        q_sd=sd[:, :nq].copy(),
+        qd=x[:, nq : 2 * nq].copy(),
+        joint_names=arm.joint_names,
+        method=method,
+        nis=run.nis,
+        dof=run.dof,
+        innovation=run.innovation,
+        rejected=run.rejected,
+        counts=_counts(run),
+    )
+
+
+def prepare(
+    recording: Recording,
+    arm: ArmModel | None = None,
+    calibration: SubjectCalibration | None = None,
+) -> tuple[ArmModel, Measurements, int]:
+    """The checks and calibration :func:`track` applies before tracking: the arm model
+    (default: the calibration's side and lengths), the calibrated measurements, and how
+    many replies collided on the polling grid (see :data:`MAX_DUPLICATE_FRACTION`).
+
+    Raises:
+        OlearmError: not a recording, an empty one, or a model of the other arm.
+    """
+    if not isinstance(recording, Recording):
+        raise OlearmError(f"track() needs a Recording, got {type(recording).__name__}")
+    if calibration is None:
+        calibration = SubjectCalibration.nominal(
+            side=recording.meta.side, device=recording.meta.device
+        )
+    if arm is None:
+        arm = ArmModel.default(calibration.side, lengths=calibration.lengths)
+    if arm.side and arm.side != recording.meta.side:
+        raise OlearmError(f"recording is of the {recording.meta.side} arm, the model is {arm.side}")
+    if len(recording) == 0:
+        raise OlearmError("recording is empty: no replies from any node")
+    al = recording.aligned()
+    if al.duplicates > max(MAX_DUPLICATE_FRACTION * len(recording), 2):
+        raise OlearmError(
+            f"{al.duplicates} of {len(recording)} replies fall on polling cycles another reply "
+            f"of the same node already filled: is the recording's rate_hz "
+            f"({recording.meta.rate_hz:g} Hz) its real polling rate?"
+        )
+    return arm, calibration.apply(al, recording.meta.device), al.duplicates
+
+
+def track(
+    recording: Recording,
+    arm: ArmModel | None = None,
+    calibration: SubjectCalibration | None = None,
+    method: str = "ekf",
+    config: EkfConfig | None = None,
+    *,
+    progress: bool = False,
+) -> Estimate:
+    """Estimate the 7-DOF joint state of a recording.
+
+    Args:
+        recording: the raw recording.
+        arm: arm model; the default arm of the calibration's side and lengths if None.
+        calibration: the subject's calibration; nominal values if None.
+        method: "ekf" (forward filter), "smoother" (EKF + RTS, offline), "fixed_lag" (EKF +
+            RTS over the next ``config.fixed_lag_s`` only: what a live view delayed by that
+            lag could show), "paper" (the paper's eq. 4 + eqs. 6-11 decomposition), or
+            "ekf_naive" (the EKF with finite-difference Jacobians, for benchmarking).
+        config: EKF tuning.
+        progress: show a progress bar.
+
+    Returns:
+        The estimate.
+    """
+    if method not in METHODS:
+        raise UnknownNameError("method", method, list(METHODS))
+    arm, meas, colliding = prepare(recording, arm, calibration)
+    est = track_measurements(meas, arm, method, config, progress=progress)
+    est.counts["colliding_replies"] = colliding
+    return est

@@ -1,0 +1,177 @@
+"""``run_live``: poll the sensor network, track every cycle with :class:`LiveTracker`
+(:mod:`olearm.live.tracker`, re-exported here), and write the recording and the angles as
+they come."""
+
+from __future__ import annotations
+
+import io
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from olearm.calibration.subject import SubjectCalibration
+from olearm.errors import OlearmError
+from olearm.live.tracker import LiveEstimate, LiveTracker
+
+__all__ = [
+    "AnglesWriter",
+    "run_live",
+]
+
+
+class AnglesWriter:
+    """Appends live estimates to a CSV (``t,<joint>_deg...,<joint>_sd_deg...``), flushed
+    per row so a crash loses nothing already estimated."""
+
+    def __init__(self, path: str | Path, joint_names: tuple[str, ...]) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise OlearmError(f"{self.path} exists; refusing to overwrite live output")
+        self._fh = open(self.path, "w", buffering=1, encoding="utf-8")
+        cols = [f"{j}_deg" for j in joint_names] + [f"{j}_sd_deg" for j in joint_names]
+        self._fh.write(",".join(["t", *cols]) + "\n")
+
+    def write(self, est: LiveEstimate) -> None:
+        """Append one estimate."""
+        buf = io.StringIO()
+        vals = np.concatenate([[est.t], np.rad2deg(est.q), np.rad2deg(est.q_sd)])
+        buf.write(",".join(f"{v:.6f}" for v in vals) + "\n")
+        self._fh.write(buf.getvalue())
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+
+def run_live(
+    *,
+    calibration: SubjectCalibration,
+    port: str | None = None,
+    simulate: bool = False,
+    rate_hz: float = 100.0,
+    duration_s: float | None = None,
+    recording_path: str | Path | None = None,
+    angles_path: str | Path | None = None,
+    on_estimate: Callable[[LiveEstimate], None] | None = None,
+    sim_counts: dict[int, np.ndarray] | None = None,
+    stop: object | None = None,
+    max_replies: int | None = None,
+    lag_s: float = 0.0,
+) -> dict[str, object]:
+    """Poll the network, track every cycle, write the recording and the angles as they come.
+
+    Args:
+        calibration: the subject's calibration.
+        port: serial port of the RF station (e.g. /dev/ttyUSB0), unless ``simulate``.
+        simulate: run against the simulated network (nodes, CAN bus, concentrator, pty).
+        rate_hz: polling rate per node [Hz].
+        duration_s: stop after this long (None: until stopped or the link is lost).
+        recording_path: append every reply here (crash-safe), with its JSON sidecar.
+        angles_path: append every estimate here.
+        on_estimate: called with each estimate (e.g. a live viewer).
+        sim_counts: counts per node (N, 4) for the simulated nodes to play.
+        stop: a threading.Event that ends the run.
+        max_replies: stop after this many replies.
+        lag_s: show each cycle this much later, fixed-lag smoothed (see LiveTracker).
+
+    Returns:
+        Summary: cycles, replies, latency percentiles [ms] (host receipt -> estimate, and
+        node sample -> estimate when simulated), the client's link statistics.
+    """
+    from olearm._files import atomic_write_text
+    from olearm.network import NetworkClient, RecordingWriter, SimulatedNetwork, array_source
+    from olearm.recording.model import RecordingMeta
+
+    if not simulate and not port:
+        raise OlearmError("give a serial port, or simulate=True")
+    net = None
+    writer = None
+    angles = None
+    lat_host: list[float] = []
+    lat_node: list[float] = []
+    try:
+        if simulate:
+            source = array_source(sim_counts, rate_hz, repeat=True) if sim_counts else None
+            net = SimulatedNetwork(source)
+            port = net.path
+        if recording_path is not None:
+            Path(recording_path).parent.mkdir(parents=True, exist_ok=True)
+            writer = RecordingWriter(recording_path)
+            meta = RecordingMeta(
+                rate_hz=rate_hz, side=calibration.side, notes={"source": str(port)}
+            )
+            atomic_write_text(Path(recording_path).with_suffix(".json"), meta.to_json())
+        client = NetworkClient(str(port), rate_hz=rate_hz, recording=writer)
+        with client:
+            t0 = client.start_monotonic or time.monotonic()
+            live = LiveTracker(
+                calibration, rate_hz, clock=lambda: time.monotonic() - t0, lag_s=lag_s
+            )
+            if angles_path is not None:
+                angles = AnglesWriter(angles_path, live.arm.joint_names)
+            cycle_seqs: list[tuple[int, int]] = []
+            done_seqs: deque[list[tuple[int, int]]] = deque()  # per cycle, until shown
+            samples = client.samples(
+                duration_s=duration_s,
+                stop=stop,  # type: ignore[arg-type]
+                max_samples=max_replies,
+            )
+            for sample in samples:
+                r = sample.reply
+                before = live.cycles
+                ests = live.feed(sample.t, r.node, r.encoder, (r.x, r.y, r.z), seq=r.seq)
+                if net is not None and live.cycles > before:
+                    done_seqs.append(cycle_seqs)
+                    done_seqs.extend([] for _ in range(live.cycles - before - 1))
+                    cycle_seqs = []
+                if net is not None and ests:
+                    done = time.monotonic()
+                    for _ in ests:
+                        for node, seq in done_seqs.popleft() if done_seqs else ():
+                            entry = net.sample_log.get(node, seq)
+                            if entry is not None:
+                                lat_node.append(done - entry[0])
+                if net is not None:
+                    cycle_seqs.append((r.node, r.seq))
+                for est in ests:
+                    lat_host.append(est.latency_s)
+                    if angles is not None:
+                        angles.write(est)
+                    if on_estimate is not None:
+                        on_estimate(est)
+            for est in live.flush():
+                lat_host.append(est.latency_s)
+                if angles is not None:
+                    angles.write(est)
+                if on_estimate is not None:
+                    on_estimate(est)
+            stats = client.stats().as_dict()
+    finally:
+        if angles is not None:
+            angles.close()
+        if writer is not None:
+            writer.close()
+        if net is not None:
+            net.close()
+
+    def pct(v: list[float]) -> dict[str, float]:
+        if not v:
+            return {}
+        a = np.asarray(v) * 1e3
+        return {p: float(np.percentile(a, int(p[1:]))) for p in ("p50", "p95", "p99")} | {
+            "max": float(a.max())
+        }
+
+    return {
+        "cycles": live.cycles,
+        "replies": live.replies,
+        "late_dropped": live.late_dropped,
+        "restarts": live.restarts,
+        "latency_ms_receipt_to_estimate": pct(lat_host),
+        "latency_ms_node_sample_to_estimate": pct(lat_node),
+        "link": stats,
+    }

@@ -1,0 +1,245 @@
+"""Live tracking: replies from the sensor network, step by step into the same EKF.
+
+Replies arrive one node at a time. :class:`LiveTracker` bins them into polling cycles
+(by the request's sequence number from the wire, or else by the host time nearest
+``t0 + k / rate``); a cycle is processed as soon as every node still alive has answered
+in it (a node that has already answered a later cycle skipped this one), or when
+replies ``max_wait_cycles`` newer show that the missing ones are not coming. A cycle
+nobody answered is predicted through and updated without sensor rows, exactly as the
+offline filter does with a step without data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from olearm.arm.model import ArmModel
+from olearm.arm.spec import OLE_JOINTS, SENSOR_FRAMES
+from olearm.calibration.subject import SubjectCalibration
+from olearm.errors import OlearmError
+from olearm.estimation.ekf import EkfTracker
+from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.smoother import FixedLagWindow
+from olearm.recording.codec import LOCATIONS
+from olearm.recording.model import DeviceConstants
+
+__all__ = ["LiveEstimate", "LiveTracker"]
+
+_NO_OLE = np.full(3, np.nan)
+_NO_F9 = np.full(9, np.nan)
+_NO_MASK = np.zeros(6, bool)
+
+
+@dataclass(frozen=True)
+class LiveEstimate:
+    """The joint state after one polling cycle.
+
+    Attributes:
+        t: cycle time [s] (host clock).
+        q: joint angles [rad] (nq,).
+        q_sd: their SDs [rad] (nq,).
+        nodes: how many nodes answered in the cycle.
+        latency_s: host time from the cycle's last reply to this estimate [s].
+    """
+
+    t: float
+    q: np.ndarray
+    q_sd: np.ndarray
+    nodes: int
+    latency_s: float
+
+
+class LiveTracker:
+    """Turns a stream of (host time, reply) into joint estimates, one cycle at a time.
+
+    Args:
+        calibration: the subject's calibration.
+        rate_hz: polling rate per node [Hz].
+        arm: arm model; the calibration's default arm if None.
+        config: EKF tuning.
+        device: device constants.
+        clock: the host clock the reply times are on [s]; used to measure each
+            estimate's latency (NaN without it).
+        max_wait_cycles: an incomplete cycle is processed once replies this many cycles
+            newer have arrived (complete cycles go at once).
+        dead_after_cycles: a node silent for this many cycles is not waited for (its
+            absence then costs no latency).
+        lag_s: show each cycle this much later [s], fixed-lag smoothed over the cycles that
+            came meanwhile (:class:`~olearm.estimation.smoother.FixedLagWindow`; the
+            bench's ``fixed_lag`` method); 0: the filter's estimate at once.
+    """
+
+    def __init__(
+        self,
+        calibration: SubjectCalibration,
+        rate_hz: float = 100.0,
+        *,
+        arm: ArmModel | None = None,
+        config: EkfConfig | None = None,
+        device: DeviceConstants | None = None,
+        clock: Callable[[], float] | None = None,
+        max_wait_cycles: int = 50,
+        dead_after_cycles: int = 10,
+        lag_s: float = 0.0,
+    ) -> None:
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise OlearmError(f"rate_hz must be > 0, got {rate_hz}")
+        if not (np.isfinite(lag_s) and lag_s >= 0):
+            raise OlearmError(f"lag_s must be >= 0 s, got {lag_s}")
+        self.cal = calibration
+        self.arm = arm or ArmModel.default(calibration.side, lengths=calibration.lengths)
+        self.dt = 1.0 / rate_hz
+        self.tracker = EkfTracker(self.arm, config, self.dt)
+        self.tracker.warm_up()
+        self.lag_steps = round(lag_s * rate_hz)
+        self._window: FixedLagWindow[tuple[int, int, float]] | None = None
+        if self.lag_steps:
+            self._window = FixedLagWindow(
+                self.tracker.fm.F, self.lag_steps, self.arm.lower, self.arm.upper
+            )
+        self.device = device or DeviceConstants()
+        self.clock = clock
+        self.max_wait_cycles = int(max_wait_cycles)
+        self.dead_after_cycles = int(dead_after_cycles)
+        self._last_seen = dict.fromkeys((1, 2, 3), -(10**9))
+        self._t0: float | None = None
+        self._cycle = -1
+        self._last_done = -1
+        self._pending: dict[int, dict[int, tuple[float, int, tuple[int, int, int]]]] = {}
+        self._seq0 = 0
+        self.replies = 0
+        self.cycles = 0
+        self.late_dropped = 0
+        self.restarts = 0
+        self._silent = 0
+
+    def feed(
+        self, t: float, node: int, encoder: int, xyz: tuple[int, int, int], seq: int | None = None
+    ) -> list[LiveEstimate]:
+        """Add one reply; return the cycles it completes.
+
+        Args:
+            t: host receipt time [s].
+            node: node id 1-3.
+            encoder: OLE counts.
+            xyz: accelerometer counts.
+            seq: the request's sequence number (the wire's, 16 bits): when given, it
+                names the polling cycle exactly; otherwise the cycle is taken from t.
+
+        Returns:
+            Finished cycles' estimates (usually zero or one).
+        """
+        if node not in (1, 2, 3):
+            raise OlearmError(f"unknown node {node}")
+        self.replies += 1
+        if self._t0 is None:
+            self._t0 = t
+        if seq is None:
+            k = int(np.floor((t - self._t0) / self.dt + 0.5))
+        else:
+            if self._cycle < 0:
+                self._seq0 = int(seq)
+            ref = max(self._cycle, 0) + self._seq0
+            k = ref + ((int(seq) - ref + 32768) % 65536) - 32768 - self._seq0
+        out: list[LiveEstimate] = []
+        if k <= self._last_done:
+            self.late_dropped += 1
+            return out
+        if self._cycle < 0:
+            self._last_seen = dict.fromkeys((1, 2, 3), k)
+        self._cycle = max(self._cycle, k)
+        self._last_seen[node] = max(self._last_seen[node], k)
+        self._pending.setdefault(k, {})[node] = (t, encoder, xyz)
+        while self._pending:
+            first = min(self._pending)
+            # a node's replies arrive in order: one that has answered a later cycle, or has
+            # been silent for dead_after_cycles, will not answer this one
+            waiting = [
+                n
+                for n, last in self._last_seen.items()
+                if n not in self._pending[first]
+                and last <= first
+                and self._cycle - last <= self.dead_after_cycles
+            ]
+            if not waiting or self._cycle - first >= self.max_wait_cycles:
+                out.extend(self._finish(first))
+            else:
+                break
+        return out
+
+    def flush(self) -> list[LiveEstimate]:
+        """Process the cycles still waiting for replies (and, with a lag, show the cycles
+        still in the window, smoothed with what came after them)."""
+        out = [e for k in sorted(self._pending) for e in self._finish(k)]
+        if self._window is not None:
+            out += [self._estimate(tag, x, P) for tag, x, P in self._window.drain()]
+        return out
+
+    def _estimate(self, tag: tuple[int, int, float], x: np.ndarray, P: np.ndarray) -> LiveEstimate:
+        k, nodes, last_t = tag
+        nq = self.arm.nq
+        t0 = self._t0 if self._t0 is not None else 0.0
+        return LiveEstimate(
+            t=t0 + k * self.dt,
+            q=x[:nq].copy(),
+            q_sd=np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None)),
+            nodes=nodes,
+            latency_s=self.clock() - last_t if self.clock is not None else float("nan"),
+        )
+
+    def _finish(self, k: int) -> list[LiveEstimate]:
+        replies = self._pending.pop(k)
+        ole = np.full(3, np.nan)
+        f = np.full((3, 3), np.nan)
+        mask = np.zeros(6, bool)
+        spec = self.device.accel
+        for node, (_t, enc, xyz) in replies.items():
+            j = node - 1
+            ole[j] = float(self.cal.ole[OLE_JOINTS[j]].counts_to_angle(enc, warn=False))
+            counts = np.asarray(xyz, float)
+            f[j] = self.cal.accel[SENSOR_FRAMES[j]].counts_to_model_frame(counts, spec.counts_per_g)
+            mask[3 + j] = not bool(np.any(spec.saturated(np.asarray(xyz))))
+        tr, win = self.tracker, self._window
+        mask[:3] = tr.plausible_ole(ole)
+        shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
+        restart = False
+        if not tr.started:
+            tr.start(ole, f, mask)
+        else:
+            for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline,
+                tr.predict()  # an update without sensor rows (the neutral prior when due)
+                x_prior, P_prior = tr.x.copy(), tr.P
+                tr.update(_NO_OLE, _NO_F9, _NO_MASK)
+                self._silent += 1
+                if win is not None:
+                    shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
+            restart = bool(mask.any()) and self._silent >= tr.restart_steps
+            if restart:  # as offline: after a long silence, start afresh from this sample
+                tr.start(ole, f, mask)
+                self.restarts += 1
+            else:
+                tr.predict()
+        self._silent = 0 if mask.any() else self._silent + 1
+        x_prior, P_prior = (tr.x.copy(), tr.P) if win is not None else (tr.x, tr.P)
+        res = tr.update(ole, f.ravel(), mask)
+        tag = (k, len(replies), max(v[0] for v in replies.values()))
+        self._last_done = k
+        self.cycles += 1
+        if win is None:
+            return [self._estimate(tag, res.x, tr.P)]
+        shown += win.push(x_prior, P_prior, res.x, tr.P, tag, restart)
+        return [self._estimate(*e) for e in shown]
+
+    def feed_rows(
+        self, rows: Iterable[tuple[float, str, int, int, int, int, int]]
+    ) -> list[LiveEstimate]:
+        """Feed recording-style rows (t, location, node, encoder, x, y, z)."""
+        out: list[LiveEstimate] = []
+        for t, loc, node, enc, x, y, z in rows:
+            if LOCATIONS.get(loc) != node:
+                raise OlearmError(f"location {loc!r} does not belong to node {node}")
+            out.extend(self.feed(t, node, enc, (x, y, z)))
+        return out
