@@ -18,16 +18,12 @@ The subpackages, lowest layer first (a layer imports only those below it; see
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
-from olearm._imports import MOVED, MovedModuleFinder
+from olearm._package import MOVED, VERSION, MovedModuleFinder
 from olearm.errors import CalibrationError, FormatError, OlearmError, ShapeError, UnknownNameError
 
-try:
-    __version__ = version("olearm")
-except PackageNotFoundError:  # a source tree on sys.path without an install
-    __version__ = "0+unknown"
+__version__ = VERSION
 
 MovedModuleFinder.install()
 

@@ -31,7 +31,7 @@ from numbers import Real
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-import olearm
+from olearm._package import VERSION
 from olearm.arm.anthropometry import SegmentLengths
 from olearm.arm.model import ArmModel
 from olearm.arm.spec import JOINT_NAMES, OLE_JOINTS, SENSOR_FRAMES
@@ -360,7 +360,7 @@ def calibrate(
         "session": session.recording_source,
         "poses": session.poses_source,
         "fitted_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "olearm_version": olearm.__version__,
+        "olearm_version": VERSION,
         "ole_fit": ole_fit if ole_fit == "table" else f"poly{ole_degree}",
         "accel_model": accel_model,
         "pose_sd_deg": f"{pose_sd_deg:g}",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from olearm._imports import lazy_exports
+from olearm._package import lazy_exports
 
 if TYPE_CHECKING:
     from olearm.estimation.ekf import (

@@ -1,5 +1,7 @@
-"""Import machinery: lazily exported names, and the old module paths of olearm 0.1.
+"""Package machinery: the version, lazily exported names, and the old module paths of 0.1.
 
+* :data:`VERSION`: olearm's version, from the installed package's metadata (its one source
+  is ``pyproject.toml``).
 * :func:`lazy_exports` gives a package the ``__getattr__`` and ``__dir__`` that load a name's
   module on first use, so ``import olearm.arm`` does not import Pinocchio until a name that
   needs it is asked for.
@@ -18,10 +20,16 @@ import importlib.machinery
 import sys
 import warnings
 from collections.abc import Callable, Mapping, Sequence
+from importlib.metadata import PackageNotFoundError, version
 from types import ModuleType
 from typing import Any
 
-__all__ = ["MOVED", "MovedModuleFinder", "lazy_exports", "moved_names", "moved_target"]
+__all__ = ["MOVED", "VERSION", "MovedModuleFinder", "lazy_exports", "moved_names", "moved_target"]
+
+try:
+    VERSION = version("olearm")
+except PackageNotFoundError:  # a source tree on sys.path without an install
+    VERSION = "0+unknown"
 
 
 def lazy_exports(
