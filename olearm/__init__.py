@@ -32,13 +32,13 @@ _LAZY = {
     "SegmentLengths": "olearm.arm.anthropometry",
     "Recording": "olearm.recording.model",
     "RecordingMeta": "olearm.recording.model",
-    "read_recording": "olearm.recording.codec",
-    "write_recording": "olearm.recording.codec",
+    "read_recording": "olearm.recording.files",
+    "write_recording": "olearm.recording.files",
     "SubjectCalibration": "olearm.calibration.subject",
     "calibrate": "olearm.calibration.fit",
     "load_calibration": "olearm.calibration.subject",
     "track": "olearm.estimation.tracking",
-    "METHODS": "olearm.estimation.tracking",
+    "METHODS": "olearm.estimation.methods",
     "Estimate": "olearm.estimation.estimate",
     "EkfConfig": "olearm.estimation.filter_model",
     "simulate_protocol": "olearm.simulation.synth",
@@ -76,8 +76,9 @@ if TYPE_CHECKING:
     from olearm.calibration.subject import SubjectCalibration, load_calibration
     from olearm.estimation.estimate import Estimate
     from olearm.estimation.filter_model import EkfConfig
-    from olearm.estimation.tracking import METHODS, track
-    from olearm.recording.codec import read_recording, write_recording
+    from olearm.estimation.methods import METHODS
+    from olearm.estimation.tracking import track
+    from olearm.recording.files import read_recording, write_recording
     from olearm.recording.model import Recording, RecordingMeta
     from olearm.simulation.synth import simulate_protocol, simulate_trajectory
 

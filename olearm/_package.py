@@ -161,6 +161,10 @@ MOVED: dict[str, dict[str, str]] = _expand(
         "olearm.dh": {
             "olearm.arm.dh": "DHRow dh_robot dh_urdf_string table_i transform",
         },
+        "olearm.estimation.track": {
+            "olearm.estimation.methods": "METHODS",
+            "olearm.estimation.tracking": "MAX_DUPLICATE_FRACTION prepare track track_measurements",
+        },
         "olearm.icc": {
             "olearm.stats.intraclass": "ICC_FORMS IccResult finite_array icc",
         },

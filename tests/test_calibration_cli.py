@@ -13,7 +13,7 @@ from olearm.calibration.session import read_poses, write_poses
 from olearm.calibration.subject import SubjectCalibration, load_calibration_report
 from olearm.cli.calibrate import main
 from olearm.estimation.tracking import track
-from olearm.recording.codec import write_recording
+from olearm.recording.files import write_recording
 from olearm.simulation.calibration_session import simulate_session
 from olearm.simulation.synth import sample_subject, simulate_trajectory
 from olearm.simulation.trajectory import paper_protocol

@@ -379,10 +379,10 @@ def test_estimate_csv_refuses_mismatched_columns(tmp_path: object) -> None:
 
     out = Path(str(tmp_path))
     (out / "a.csv").write_text("t,elbow_flexion_deg,wrist_flexion_sd_deg\n0,1,2\n")
-    with pytest.raises(OlearmError, match="same joints"):
+    with pytest.raises(OlearmError, match="without its angle column"):
         Estimate.read_csv(out / "a.csv")
     (out / "b.csv").write_text("t,elbow_flexion_deg\n0,1,2\n")
-    with pytest.raises(OlearmError, match=r"cannot read|columns"):
+    with pytest.raises(OlearmError, match=r"fields, the header has"):
         Estimate.read_csv(out / "b.csv")
     (out / "c.csv").write_text("t,elbow_flexion_deg\n0,1\n0.01,2\n")
     est = Estimate.read_csv(out / "c.csv")

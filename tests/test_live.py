@@ -13,7 +13,7 @@ from olearm.estimation.ekf import run_ekf
 from olearm.estimation.smoother import fixed_lag_smooth
 from olearm.live.run import run_live
 from olearm.live.tracker import LiveTracker
-from olearm.recording.codec import read_recording
+from olearm.recording.files import read_recording
 from olearm.simulation.synth import simulate_trajectory
 from olearm.simulation.trajectory import paper_protocol
 

@@ -23,10 +23,12 @@ from olearm.network import (
     Reply,
     Sample,
     SimulatedNetwork,
-    read_recording,
 )
 from olearm.network.sim import synthetic_source
 from olearm.network.stats import ClientStats
+from olearm.recording import RecordingMeta, read_recording
+from olearm.recording.codec import ReplyRow, iter_rows
+from olearm.sensors.accel import AccelSpec
 
 
 def _run(
@@ -68,14 +70,14 @@ def test_all_samples_arrive_at_zero_loss(tmp_path: Path) -> None:
         entry = net.sample_log.get(s.reply.node, s.reply.seq)
         assert entry is not None
         assert (s.reply.encoder, s.reply.x, s.reply.y, s.reply.z) == entry[1]
-    contents = read_recording(tmp_path / "rec.csv")
-    assert contents.partial_tail is None
-    assert [(r.reply.node, r.reply.encoder, r.reply.z) for r in contents.rows] == [
+    rows = _file_rows(tmp_path / "rec.csv")
+    assert (tmp_path / "rec.csv").read_text().endswith("\n")
+    assert [(r.node, r.encoder, r.z) for r in rows] == [
         (s.reply.node, s.reply.encoder, s.reply.z) for s in samples
     ]
-    assert all(abs(r.t - s.t) < 1e-9 for r, s in zip(contents.rows, samples, strict=True))
+    assert all(abs(r.t - s.t) < 1e-9 for r, s in zip(rows, samples, strict=True))
     for node in (1, 2, 3):
-        ts = [r.t for r in contents.rows if r.reply.node == node]
+        ts = [r.t for r in rows if r.node == node]
         assert all(b > a for a, b in itertools.pairwise(ts))
 
 
@@ -214,7 +216,7 @@ def test_writer_header_once_and_append_resumes(tmp_path: Path) -> None:
     ]
     with RecordingWriter(tmp_path / "new.csv", append=True) as w:
         w.write(0.0, REPLY)
-    assert read_recording(tmp_path / "new.csv").rows[0].reply.z == 1023
+    assert _file_rows(tmp_path / "new.csv")[0].z == 1023
 
 
 def test_writer_refuses_wrong_header_and_partial_tail(tmp_path: Path) -> None:
@@ -225,25 +227,42 @@ def test_writer_refuses_wrong_header_and_partial_tail(tmp_path: Path) -> None:
     assert err.value.line == 1
     part = tmp_path / "part.csv"
     part.write_text(HEADER + "\n0.1,D,elbow,2,-5,1,2,1023\n0.2,D,elb")
-    assert read_recording(part).partial_tail == b"0.2,D,elb"
-    assert len(read_recording(part).rows) == 1
+    with pytest.raises(FormatError, match="no newline"):
+        read_recording(part, meta=RecordingMeta())
+    with pytest.warns(UserWarning, match="dropped truncated final line 3"):
+        assert len(read_recording(part, meta=RecordingMeta(), allow_truncated=True)) == 1
     with pytest.raises(FormatError, match="partial line of 9 bytes"):
         RecordingWriter(part, append=True)
     with RecordingWriter(part, append=True, truncate_partial=True) as w:
         assert w.truncated_bytes == 9
         w.write(0.3, REPLY)
-    contents = read_recording(part)
-    assert contents.partial_tail is None and [r.t for r in contents.rows] == [0.1, 0.3]
+    assert [r.t for r in _file_rows(part)] == [0.1, 0.3]
 
 
 def test_reader_names_bad_line_and_field(tmp_path: Path) -> None:
     path = tmp_path / "x.csv"
     path.write_text(HEADER + "\n0.1,D,elbow,2,-5,1,2,1023\n0.2,D,elbow,1,-5,1,2,1023\n")
     with pytest.raises(FormatError, match="line 3 field 'node'"):
-        read_recording(path)
+        read_recording(path, meta=RecordingMeta())
     path.write_text(HEADER + "\nnan,D,elbow,2,-5,1,2,1023\n")
     with pytest.raises(FormatError, match="field 't'"):
-        read_recording(path)
+        read_recording(path, meta=RecordingMeta())
+
+
+def _file_rows(path: Path) -> list[ReplyRow]:
+    """The rows of a recording in file order, parsed by the one codec."""
+    return [r for _, r in iter_rows(path.read_text().splitlines(True), AccelSpec(), str(path))]
+
+
+def test_the_old_network_reader_still_works_with_a_warning(tmp_path: Path) -> None:
+    from olearm.network import read_recording as old_read
+
+    part = tmp_path / "part.csv"
+    part.write_text(HEADER + "\n0.1,D,elbow,2,-5,1,2,1023\n0.2,D,elb")
+    with pytest.warns(DeprecationWarning, match="olearm.recording.read_recording"):
+        contents = old_read(part)
+    assert contents.partial_tail == b"0.2,D,elb"
+    assert [(r.t, r.reply.node, r.reply.z) for r in contents.rows] == [(0.1, 2, 1023)]
 
 
 _WRITER_CHILD = """
@@ -277,7 +296,13 @@ def test_recording_survives_sigkill(tmp_path: Path) -> None:
     child.send_signal(signal.SIGKILL)
     child.wait(timeout=5)
     child.stdout.close()
-    contents = read_recording(path)
-    assert len(contents.rows) >= acked + 1
-    assert [round(r.t * 100) for r in contents.rows] == list(range(len(contents.rows)))
-    assert all(r.reply.encoder == 123456 for r in contents.rows)
+    text = path.read_text()
+    rows = _file_rows(path) if text.endswith("\n") else None
+    if rows is None:  # killed mid-row: the one partial line is all that may be lost
+        with pytest.warns(UserWarning, match="dropped truncated"):
+            read_recording(path, meta=RecordingMeta(), allow_truncated=True)
+        path.write_text(text[: text.rfind("\n") + 1])
+        rows = _file_rows(path)
+    assert len(rows) >= acked + 1
+    assert [round(r.t * 100) for r in rows] == list(range(len(rows)))
+    assert all(r.encoder == 123456 for r in rows)

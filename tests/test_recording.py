@@ -12,7 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from olearm import FormatError, OlearmError
-from olearm.recording.codec import HEADER, read_recording, write_recording
+from olearm.recording.codec import HEADER
+from olearm.recording.files import read_recording, write_recording
 from olearm.recording.model import Recording, RecordingMeta
 
 GOOD = (
@@ -45,6 +46,32 @@ def test_round_trip(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a.accel, b.accel)
     assert p.read_text().splitlines()[0] == ",".join(HEADER)
     assert not list(tmp_path.glob(".*tmp"))
+
+
+def test_gzip_recordings_round_trip_with_the_same_rows(tmp_path: Path) -> None:
+    import gzip
+
+    rec = _random_recording(np.random.default_rng(3))
+    write_recording(rec, tmp_path / "a.csv")
+    write_recording(rec, tmp_path / "a.csv.gz")
+    plain = (tmp_path / "a.csv").read_bytes()
+    assert gzip.decompress((tmp_path / "a.csv.gz").read_bytes()) == plain
+    assert (tmp_path / "a.json").exists() and not (tmp_path / "a.csv.json").exists()
+    back = read_recording(tmp_path / "a.csv.gz")
+    assert back.rows() == read_recording(tmp_path / "a.csv").rows()
+    (tmp_path / "cut.csv.gz").write_bytes((tmp_path / "a.csv.gz").read_bytes()[:-20])
+    with pytest.raises(FormatError, match="gzip"):
+        read_recording(tmp_path / "cut.csv.gz", meta=RecordingMeta())
+
+
+def test_a_recording_suffix_without_a_reader_is_refused(tmp_path: Path) -> None:
+    from olearm import UnknownNameError
+
+    (tmp_path / "rec.txt").write_text(GOOD)
+    with pytest.raises(UnknownNameError, match=r"\.csv\.gz"):
+        read_recording(tmp_path / "rec.txt")
+    with pytest.raises(UnknownNameError):
+        write_recording(_random_recording(np.random.default_rng(0)), tmp_path / "rec.tsv")
 
 
 def test_aligned_dropouts_are_explicit() -> None:

@@ -16,7 +16,7 @@ from olearm.cli.app import main
 from olearm.estimation import EkfConfig, track, track_measurements
 from olearm.estimation.ekf import run_ekf
 from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
-from olearm.recording.codec import write_recording
+from olearm.recording.files import write_recording
 from olearm.recording.model import Recording
 from olearm.simulation.synth import simulate_trajectory
 from olearm.simulation.trajectory import paper_protocol

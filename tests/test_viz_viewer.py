@@ -85,7 +85,7 @@ def test_csv_round_trip_and_bad_joint_names(tmp_path: Path, tracked) -> None:
         ArmViewer(arm).animate(read_motion_csv(few))
     bad = tmp_path / "bad.csv"
     bad.write_text("t,elbow_flexion_deg\n0,10,3\n")
-    with pytest.raises(OlearmError, match=r"bad\.csv: 3 values per row"):
+    with pytest.raises(OlearmError, match=r"bad\.csv line 2: 3 fields, the header has 2"):
         read_motion_csv(bad)
 
 

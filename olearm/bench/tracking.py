@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import platform
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -37,6 +37,7 @@ __all__ = [
     "BENCH_METHODS",
     "DYNAMIC_SPEED_M_S",
     "TIMING_REPEATS",
+    "format_table",
     "run_bench",
     "score",
     "ue_adl_simulations",
@@ -52,6 +53,26 @@ UE_ADL_SEED = 2021
 """Seed of the ue_adl dataset's simulated sensors and subjects."""
 TIMING_REPEATS = {"ekf": 3}
 """Timed passes per trial by method (the fastest counts); 1 for the others."""
+
+
+def format_table(
+    results: Mapping[str, Mapping[str, Mapping[str, object]]], joint_names: Sequence[str]
+) -> str:
+    """The accuracy table: RMSE per joint [deg], mean, dynamic mean and steps/s, a row per
+    dataset and method (``results[dataset][method]`` as :func:`score` returns)."""
+    head = f"{'dataset':<16}{'method':<10}" + "".join(f"{j[:10]:>11}" for j in joint_names)
+    head += f"{'mean':>8}{'dyn.mean':>10}{'steps/s':>10}"
+    lines = [head, "-" * len(head)]
+    for ds, methods in results.items():
+        for m, r in methods.items():
+            rm = r["rmse_deg"]
+            assert isinstance(rm, dict)
+            cells = "".join(f"{rm[j]:>11.2f}" for j in joint_names)
+            lines.append(
+                f"{ds:<16}{m:<10}{cells}{r['rmse_deg_mean']:>8.2f}"
+                f"{r['rmse_deg_dynamic_mean']:>10.2f}{r['steps_per_s']:>10.0f}"
+            )
+    return "\n".join(lines)
 
 
 def ue_adl_simulations(

@@ -31,7 +31,7 @@ import numpy as np
 from olearm._files import atomic_write_text
 from olearm.arm.spec import JOINT_NAMES, JOINTS
 from olearm.errors import FormatError, OlearmError
-from olearm.recording.codec import read_recording
+from olearm.recording.files import read_recording
 from olearm.recording.model import Recording
 
 __all__ = [

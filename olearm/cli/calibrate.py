@@ -15,24 +15,27 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from olearm.cli.common import standalone
 from olearm.errors import OlearmError
 
-__all__ = ["main"]
+__all__ = ["DESCRIPTION", "HELP", "NAME", "configure", "main", "run"]
+
+NAME = "calibrate"
+HELP = "fit a subject calibration from a session"
+DESCRIPTION = (
+    "Fit a subject's calibration (OLE tables, accelerometer bias/scale, mounting rotations) "
+    "from a calibration session; see docs/calibration.md."
+)
 
 
-def _parser() -> argparse.ArgumentParser:
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
     from olearm.calibration.fit import ACCEL_MODELS
     from olearm.calibration.ole import OLE_FITS
 
-    p = argparse.ArgumentParser(
-        prog="olearm calibrate",
-        description="Fit a subject's calibration (OLE tables, accelerometer bias/scale, "
-        "mounting rotations) from a calibration session; see docs/calibration.md.",
-    )
     p.add_argument("session", help="session recording CSV (its .json sidecar is read too)")
     p.add_argument("--poses", required=True, help="poses CSV: t_start,t_end,pose[,joint,angle_deg]")
     p.add_argument("-o", "--output", required=True, help="calibration JSON to write")
@@ -58,7 +61,6 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    return p
 
 
 def _sha256(path: str) -> str:
@@ -68,7 +70,8 @@ def _sha256(path: str) -> str:
         return ""
 
 
-def _run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status (1: written, but a quality check failed)."""
     from olearm.calibration.fit import calibrate, segment_lengths
     from olearm.calibration.session import read_session
     from olearm.calibration.subject import save_calibration
@@ -112,16 +115,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         Exit status: 0 ok, 1 written with failed quality checks, 2 error.
     """
-    try:
-        args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
-        return int(exc.code or 0)
-    try:
-        return _run(args)
-    except OlearmError as exc:
-        print(f"olearm calibrate: error: {exc}", file=sys.stderr)
-        return 2
+    return standalone(NAME, DESCRIPTION, configure, run, argv)
 
 
 if __name__ == "__main__":
+    import sys
+
     sys.exit(main())

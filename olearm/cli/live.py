@@ -3,28 +3,21 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
+from olearm.cli.common import load_calibration_arg, standalone
 from olearm.errors import OlearmError
 
-if TYPE_CHECKING:
-    from olearm.calibration.subject import SubjectCalibration
+__all__ = ["DESCRIPTION", "HELP", "NAME", "add_live_parser", "cmd_live", "configure", "main", "run"]
 
-__all__ = ["add_live_parser", "cmd_live"]
-
-
-def _load(path: str | None) -> SubjectCalibration | None:
-    if not path:
-        return None
-    from olearm.calibration.subject import load_calibration
-
-    return load_calibration(path)
+NAME = "live"
+HELP = "track live from the sensor network"
+DESCRIPTION = __doc__ or HELP
 
 
-def add_live_parser(sub: Any) -> None:
-    """Add the ``live`` subcommand to an argparse subparsers object."""
-    lv = sub.add_parser("live", help="track live from the sensor network")
+def configure(lv: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
     lv.add_argument("--port", help="serial device of the RF station, e.g. /dev/ttyUSB0")
     lv.add_argument("--simulate", action="store_true", help="use the simulated network")
     lv.add_argument("--calibration", help="subject calibration JSON")
@@ -39,11 +32,10 @@ def add_live_parser(sub: Any) -> None:
         default=0.0,
         help="show each cycle this much later, fixed-lag smoothed (e.g. 0.1) [s]",
     )
-    lv.set_defaults(func=cmd_live)
 
 
-def cmd_live(args: argparse.Namespace) -> int:
-    """Run ``olearm live`` with parsed arguments; returns the exit status."""
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status."""
     import numpy as np
 
     from olearm.live.run import run_live
@@ -60,13 +52,13 @@ def cmd_live(args: argparse.Namespace) -> int:
             )
             for n in (1, 2, 3)
         }
-        cal = _load(args.calibration) or sim.truth.calibration
+        cal = load_calibration_arg(args.calibration) or sim.truth.calibration
     else:
         if not args.port:
             raise OlearmError("give --port (the RF station's serial device) or --simulate")
         if not args.calibration:
             raise OlearmError("live tracking of real hardware needs --calibration subject.json")
-        loaded = _load(args.calibration)
+        loaded = load_calibration_arg(args.calibration)
         assert loaded is not None
         cal = loaded
     viewer = None
@@ -114,3 +106,18 @@ def cmd_live(args: argparse.Namespace) -> int:
     if args.output:
         print(f"wrote {args.output} (+ .json sidecar) and {angles}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``olearm live`` as a program of its own."""
+    return standalone(NAME, DESCRIPTION, configure, run, argv)
+
+
+def add_live_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``live`` to a subparsers object (olearm 0.1's way; :mod:`olearm.cli.app` now uses
+    :func:`configure`)."""
+    configure(sub.add_parser(NAME, help=HELP, description=DESCRIPTION))
+
+
+cmd_live = run
+"""The name of :func:`run` in olearm 0.1 (``olearm.live_cli.cmd_live``)."""

@@ -4,25 +4,27 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Sequence
 
-from olearm.errors import OlearmError
-from olearm.stats.core import PAIRINGS
-from olearm.stats.intraclass import ICC_FORMS
-from olearm.stats.normalise import DEFAULT_N_POINTS
-from olearm.stats.study import DEFAULT_ICC_FORM, format_report, format_validity, report, validity
-from olearm.stats.study_io import load_study
+from olearm.cli.common import standalone
 
-__all__ = ["main"]
+__all__ = ["DESCRIPTION", "HELP", "NAME", "configure", "main", "run"]
+
+NAME = "stats"
+HELP = "the paper's statistics on a study folder"
+DESCRIPTION = (
+    "Repeatability (Fig. 9), reliability (Table II ICC) and range of motion of a study folder "
+    "(UE_ADL root or DIR/<subject>/<trial>.csv estimates)."
+)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="olearm stats",
-        description="Repeatability (Fig. 9), reliability (Table II ICC) and range of motion "
-        "of a study folder (UE_ADL root or DIR/<subject>/<trial>.csv estimates).",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
+    from olearm.stats.core import PAIRINGS
+    from olearm.stats.intraclass import ICC_FORMS
+    from olearm.stats.normalise import DEFAULT_N_POINTS
+    from olearm.stats.study import DEFAULT_ICC_FORM
+
     p.add_argument("dir", metavar="DIR", help="study folder")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--task", default="D", help="UE_ADL task letter: D, C, F or A (default D)")
@@ -46,7 +48,30 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--reference", default=None, help="folder of reference angles (same layout) for validity"
     )
-    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status."""
+    from olearm.stats.study import format_report, format_validity, report, validity
+    from olearm.stats.study_io import load_study
+
+    study = load_study(args.dir, task=args.task, sample_rate_hz=args.rate)
+    d = report(
+        study,
+        args.seed,
+        n_points=args.points,
+        n_repeats=args.repeats,
+        form=args.form,
+        pairing=args.pairing,
+    )
+    if args.reference:
+        ref = load_study(args.reference, task=args.task, sample_rate_hz=args.rate)
+        d["validity"] = validity(study, ref)
+    text = json.dumps(d, indent=2) if args.json else format_report(d)
+    if not args.json and "validity" in d:
+        text += "\n" + format_validity(d["validity"])
+    print(text, end="\n" if args.json else "")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -59,28 +84,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 on success, 2 on an :class:`~olearm.errors.OlearmError` (message on stderr) or a
         usage error.
     """
-    try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        study = load_study(args.dir, task=args.task, sample_rate_hz=args.rate)
-        d = report(
-            study,
-            args.seed,
-            n_points=args.points,
-            n_repeats=args.repeats,
-            form=args.form,
-            pairing=args.pairing,
-        )
-        if args.reference:
-            ref = load_study(args.reference, task=args.task, sample_rate_hz=args.rate)
-            d["validity"] = validity(study, ref)
-    except OlearmError as exc:
-        print(f"olearm stats: error: {exc}", file=sys.stderr)
-        return 2
-    text = json.dumps(d, indent=2) if args.json else format_report(d)
-    if not args.json and "validity" in d:
-        text += "\n" + format_validity(d["validity"])
-    print(text, end="\n" if args.json else "")
-    return 0
+    return standalone(NAME, DESCRIPTION, configure, run, argv)

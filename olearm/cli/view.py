@@ -3,25 +3,25 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 import webbrowser
 from collections.abc import Sequence
 
-from olearm.arm.model import ArmModel
+from olearm.cli.common import standalone
 from olearm.errors import OlearmError
-from olearm.viz.motion import read_motion_csv
-from olearm.viz.viewer import ArmViewer
 
-__all__ = ["main_view"]
+__all__ = ["DESCRIPTION", "HELP", "NAME", "configure", "main", "main_view", "run"]
+
+NAME = "view"
+HELP = "show angles (CSV) in meshcat, or export HTML"
+DESCRIPTION = (
+    "Play joint angles (from 'olearm track') in the meshcat viewer, or export them as one "
+    "self-contained animated HTML file."
+)
 
 
-def _view_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="olearm view",
-        description="Play joint angles (from 'olearm track') in the meshcat viewer, or "
-        "export them as one self-contained animated HTML file.",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
     p.add_argument("angles", help="angles CSV: t,<joint>_deg,... (as 'olearm track' writes)")
     p.add_argument("--truth", help="true angles CSV (the .truth.csv of 'olearm simulate')")
     p.add_argument("--html", help="write an animated HTML file instead of serving")
@@ -37,22 +37,18 @@ def _view_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="stop serving after S seconds (default: until Ctrl-C)",
     )
-    return p
 
 
-def main_view(argv: Sequence[str] | None = None) -> int:
-    """``olearm view angles.csv [--truth truth.csv] [--html out.html] ...``.
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status.
 
-    Without ``--html`` a meshcat server serves the animation until Ctrl-C (or
-    ``--serve-for`` seconds) and is then stopped.
-
-    Args:
-        argv: arguments after ``view``; ``sys.argv[1:]`` if None.
-
-    Returns:
-        Exit status: 0, or 2 on bad input or an unwritable file (the message on stderr).
+    Without ``--html`` a meshcat server serves the animation until Ctrl-C (or ``--serve-for``
+    seconds) and is then stopped.
     """
-    args = _view_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    from olearm.arm.model import ArmModel
+    from olearm.viz.motion import read_motion_csv
+    from olearm.viz.viewer import ArmViewer
+
     try:
         arm = ArmModel.default(args.side)
         est = read_motion_csv(args.angles)
@@ -74,8 +70,23 @@ def main_view(argv: Sequence[str] | None = None) -> int:
             while deadline is None or time.monotonic() < deadline:
                 time.sleep(0.1)
         return 0
-    except (OlearmError, OSError) as exc:
-        print(f"olearm: error: {exc}", file=sys.stderr)
-        return 2
+    except OSError as exc:
+        raise OlearmError(str(exc)) from exc
     except KeyboardInterrupt:  # the documented way to stop serving
         return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``olearm view angles.csv [--truth truth.csv] [--html out.html] ...``.
+
+    Args:
+        argv: arguments after ``view``; ``sys.argv[1:]`` if None.
+
+    Returns:
+        Exit status: 0, or 2 on bad input or an unwritable file (the message on stderr).
+    """
+    return standalone(NAME, DESCRIPTION, configure, run, argv)
+
+
+main_view = main
+"""The name of :func:`main` in olearm 0.1 (``olearm.viz.cli.main_view``)."""

@@ -11,6 +11,13 @@ from typing import TYPE_CHECKING
 from olearm._package import lazy_exports
 
 if TYPE_CHECKING:
+    from olearm.estimation.angles import (
+        AngleTable,
+        angles_header,
+        format_angle_rows,
+        read_angles_csv,
+        write_angles_csv,
+    )
     from olearm.estimation.ekf import (
         OLE_PLAUSIBLE_MARGIN_DEG,
         EkfTracker,
@@ -29,13 +36,13 @@ if TYPE_CHECKING:
         symmetric_update,
     )
     from olearm.estimation.measurement import SensorModel
+    from olearm.estimation.methods import METHODS
     from olearm.estimation.naive import naive_update
     from olearm.estimation.paper import paper_method
     from olearm.estimation.smoother import FixedLagWindow, fixed_lag_smooth, rts_smooth
     from olearm.estimation.start import initial_fit
     from olearm.estimation.tracking import (
         MAX_DUPLICATE_FRACTION,
-        METHODS,
         prepare,
         track,
         track_measurements,
@@ -46,6 +53,7 @@ __all__ = [
     "METHODS",
     "OLE_PLAUSIBLE_MARGIN_DEG",
     "PROCESS_MODELS",
+    "AngleTable",
     "EkfConfig",
     "EkfTracker",
     "Estimate",
@@ -58,15 +66,18 @@ __all__ = [
     "SensorModel",
     "StepResult",
     "accel_measurement_kernel",
+    "angles_header",
     "clamp_to_limits",
     "constant_acceleration",
     "fixed_lag_smooth",
+    "format_angle_rows",
     "gate",
     "initial_fit",
     "measurement_masks",
     "naive_update",
     "paper_method",
     "prepare",
+    "read_angles_csv",
     "rts_smooth",
     "run_ekf",
     "singer",
@@ -74,11 +85,13 @@ __all__ = [
     "symmetric_update",
     "track",
     "track_measurements",
+    "write_angles_csv",
 ]
 
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
+        "AngleTable": ".angles",
         "EkfConfig": ".filter_model",
         "EkfTracker": ".ekf",
         "Estimate": ".estimate",
@@ -89,21 +102,24 @@ __getattr__, __dir__ = lazy_exports(
         "GatedEKF": ".kalman",
         "Layout": ".filter_model",
         "MAX_DUPLICATE_FRACTION": ".tracking",
-        "METHODS": ".tracking",
+        "METHODS": ".methods",
         "OLE_PLAUSIBLE_MARGIN_DEG": ".ekf",
         "PROCESS_MODELS": ".filter_model",
         "SensorModel": ".measurement",
         "StepResult": ".ekf",
         "accel_measurement_kernel": ".kernels",
+        "angles_header": ".angles",
         "clamp_to_limits": ".kernels",
         "constant_acceleration": ".kalman",
         "fixed_lag_smooth": ".smoother",
+        "format_angle_rows": ".angles",
         "gate": ".kalman",
         "initial_fit": ".start",
         "measurement_masks": ".ekf",
         "naive_update": ".naive",
         "paper_method": ".paper",
         "prepare": ".tracking",
+        "read_angles_csv": ".angles",
         "rts_smooth": ".smoother",
         "run_ekf": ".ekf",
         "singer": ".kalman",
@@ -111,5 +127,6 @@ __getattr__, __dir__ = lazy_exports(
         "symmetric_update": ".kernels",
         "track": ".tracking",
         "track_measurements": ".tracking",
+        "write_angles_csv": ".angles",
     },
 )

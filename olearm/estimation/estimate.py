@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from olearm._files import atomic_write_text
-from olearm.errors import OlearmError, ShapeError, UnknownNameError
+from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
+from olearm.estimation.angles import read_angles_csv, write_angles_csv
 
 __all__ = ["Estimate"]
 
@@ -87,13 +88,9 @@ class Estimate:
         return out
 
     def to_csv(self, path: str | Path) -> None:
-        """Write ``t,<joint>_deg...,<joint>_sd_deg...`` atomically."""
-        names = [f"{j}_deg" for j in self.joint_names] + [f"{j}_sd_deg" for j in self.joint_names]
-        buf = io.StringIO()
-        buf.write(",".join(["t", *names]) + "\n")
-        data = np.column_stack([self.t, np.rad2deg(self.q), np.rad2deg(self.q_sd)])
-        np.savetxt(buf, data, delimiter=",", fmt="%.6f")
-        atomic_write_text(path, buf.getvalue())
+        """Write ``t,<joint>_deg...,<joint>_sd_deg...`` atomically
+        (:mod:`olearm.estimation.angles`)."""
+        write_angles_csv(path, self.t, self.joint_names, self.q, self.q_sd)
 
     def to_mot(self, path: str | Path, name: str = "olearm") -> None:
         """Write an OpenSim motion (.mot) file, angles in degrees, atomically."""
@@ -106,31 +103,13 @@ class Estimate:
 
     @classmethod
     def read_csv(cls, path: str | Path) -> Estimate:
-        """Read what :meth:`to_csv` wrote."""
-        p = Path(path)
-        try:
-            header = p.read_text().splitlines()[0].split(",")
-            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-        except (OSError, ValueError, IndexError) as exc:
-            raise OlearmError(f"cannot read estimate {p}: {exc}") from exc
-        if not header or header[0] != "t":
-            raise OlearmError(f"{p}: first column must be 't'")
-        names = [h.strip() for h in header[1:]]
-        nj = next((i for i, h in enumerate(names) if h.endswith("_sd_deg")), len(names))
-        joints = tuple(h[: -len("_deg")] for h in names[:nj])
-        expected = [f"{j}_deg" for j in joints]
-        sd_names = [f"{j}_sd_deg" for j in joints]
-        if names[:nj] != expected or names[nj:] not in ([], sd_names):
-            raise OlearmError(
-                f"{p}: header must be t, <joint>_deg..., optionally <joint>_sd_deg... "
-                f"for the same joints; got {','.join(header)}"
-            )
-        if data.shape[1] != len(header):
-            raise OlearmError(f"{p}: {len(header)} columns in the header, {data.shape[1]} in rows")
-        sd = (
-            np.deg2rad(data[:, 1 + nj : 1 + 2 * nj])
-            if names[nj:]
-            else np.full((data.shape[0], nj), np.nan)
-        )
-        q = np.deg2rad(data[:, 1 : 1 + nj])
-        return cls(data[:, 0], q, sd, np.full_like(q, np.nan), joints, "file")
+        """Read an angle file (what :meth:`to_csv` writes; :mod:`olearm.estimation.angles`).
+
+        Raises:
+            FormatError: a malformed file, or one without a ``t`` column.
+        """
+        table = read_angles_csv(path)
+        if table.t is None:
+            raise FormatError("an estimate needs a 't' column [s]", source=table.source, line=1)
+        q = table.q
+        return cls(table.t, q, table.q_sd, np.full_like(q, np.nan), table.joint_names, "file")

@@ -14,12 +14,12 @@ from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.ekf import FilterRun, run_ekf
 from olearm.estimation.estimate import Estimate
 from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.methods import METHODS
 from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
 from olearm.recording.model import Recording
 
-__all__ = ["MAX_DUPLICATE_FRACTION", "METHODS", "prepare", "track", "track_measurements"]
+__all__ = ["MAX_DUPLICATE_FRACTION", "prepare", "track", "track_measurements"]
 
-METHODS = ("ekf", "smoother", "fixed_lag", "paper", "ekf_naive")
 MAX_DUPLICATE_FRACTION = 0.1
 """More replies than this fraction landing on a polling cycle the same node already filled
 (with no free cycle next to it) make :func:`track` refuse the recording: its ``rate_hz`` is

@@ -4,7 +4,6 @@ they come."""
 
 from __future__ import annotations
 
-import io
 import time
 from collections import deque
 from collections.abc import Callable
@@ -14,6 +13,7 @@ import numpy as np
 
 from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
+from olearm.estimation.angles import angles_header, format_angle_rows
 from olearm.live.tracker import LiveEstimate, LiveTracker
 
 __all__ = [
@@ -31,15 +31,11 @@ class AnglesWriter:
         if self.path.exists():
             raise OlearmError(f"{self.path} exists; refusing to overwrite live output")
         self._fh = open(self.path, "w", buffering=1, encoding="utf-8")
-        cols = [f"{j}_deg" for j in joint_names] + [f"{j}_sd_deg" for j in joint_names]
-        self._fh.write(",".join(["t", *cols]) + "\n")
+        self._fh.write(angles_header(joint_names))
 
     def write(self, est: LiveEstimate) -> None:
         """Append one estimate."""
-        buf = io.StringIO()
-        vals = np.concatenate([[est.t], np.rad2deg(est.q), np.rad2deg(est.q_sd)])
-        buf.write(",".join(f"{v:.6f}" for v in vals) + "\n")
-        self._fh.write(buf.getvalue())
+        self._fh.write(format_angle_rows(np.array([est.t]), est.q[None], est.q_sd[None]))
         self._fh.flush()
 
     def close(self) -> None:

@@ -23,8 +23,7 @@ from olearm.errors import OlearmError
 from olearm.estimation.ekf import EkfTracker
 from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.smoother import FixedLagWindow
-from olearm.recording.codec import LOCATIONS
-from olearm.recording.model import DeviceConstants
+from olearm.recording.model import LOCATIONS, DeviceConstants
 
 __all__ = ["LiveEstimate", "LiveTracker"]
 

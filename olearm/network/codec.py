@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 from olearm.errors import FormatError
+from olearm.recording.model import LOCATIONS as RECORDING_LOCATIONS
+from olearm.sensors.accel import AccelSpec
 
 __all__ = [
     "ACCEL_MAX",
@@ -45,13 +47,13 @@ __all__ = [
 MESSAGE_TYPES: tuple[str, ...] = ("D",)
 """Known message types; ``D`` is a data request/reply."""
 
-NODE_OF_LOCATION: dict[str, int] = {"shoulder": 1, "elbow": 2, "wrist": 3}
+NODE_OF_LOCATION: dict[str, int] = dict(RECORDING_LOCATIONS)
 """Node ID of each location: module on the upper arm, forearm and hand."""
 
 LOCATIONS: tuple[str, ...] = tuple(NODE_OF_LOCATION)
 _LOCATION_OF_NODE = {node: loc for loc, node in NODE_OF_LOCATION.items()}
 
-ACCEL_MIN, ACCEL_MAX = -2048, 2047
+ACCEL_MIN, ACCEL_MAX = AccelSpec().min_count, AccelSpec().max_count
 """LIS3LV02DQ 12-bit output range (counts; ±2 g at 1024 counts/g)."""
 
 ENCODER_MIN, ENCODER_MAX = -(2**31), 2**31 - 1

@@ -1,24 +1,27 @@
-"""Crash-safe append-only writer (and checking reader) of the recording CSV.
+"""Crash-safe append-only writer of the recording CSV (the format and its one codec are
+:mod:`olearm.recording.codec`; read a recording with :func:`olearm.recording.read_recording`).
 
-The format is the project's recording file: header ``t,type,location,node,encoder,x,y,z``,
-one reply per row, ``t`` in seconds. Each row is written with one ``os.write`` on an
-unbuffered descriptor, so a row whose :meth:`RecordingWriter.write` returned is in the
-kernel's page cache and survives the writing process being killed; with ``fsync=True`` it is
-also on disk before ``write`` returns (survives power loss). A write cut short (disk full,
-power loss without fsync) can leave a partial last line; :func:`read_recording` reports it
-in :attr:`RecordingContents.partial_tail` instead of dropping it silently.
+Each row is written with one ``os.write`` on an unbuffered descriptor, so a row whose
+:meth:`RecordingWriter.write` returned is in the kernel's page cache and survives the
+writing process being killed; with ``fsync=True`` it is also on disk before ``write``
+returns (survives power loss). A write cut short (disk full, power loss without fsync) can
+leave a partial last line: :func:`olearm.recording.read_recording` refuses it by default
+(``allow_truncated=True`` drops it with a warning) and :class:`RecordingWriter` resumes only
+after cutting it off (``truncate_partial=True``).
 """
 
 from __future__ import annotations
 
-import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from olearm.errors import FormatError, OlearmError
-
-from .codec import Reply
+from olearm.network.codec import Reply
+from olearm.recording.codec import HEADER_LINE, iter_rows
+from olearm.recording.codec import format_row as _csv_row
+from olearm.sensors.accel import AccelSpec
 
 __all__ = [
     "HEADER",
@@ -29,43 +32,16 @@ __all__ = [
     "read_recording",
 ]
 
-HEADER = "t,type,location,node,encoder,x,y,z"
+HEADER = HEADER_LINE.rstrip("\n")
 """The recording CSV header, exactly."""
 
-_HEADER_LINE = (HEADER + "\n").encode("ascii")
-
-
-@dataclass(frozen=True)
-class RecordingRow:
-    """One recorded reply.
-
-    Attributes:
-        t: host timestamp (s since the client started).
-        reply: the reply; its ``seq`` is not recorded and reads back as 0.
-    """
-
-    t: float
-    reply: Reply
-
-
-@dataclass(frozen=True)
-class RecordingContents:
-    """What :func:`read_recording` found.
-
-    Attributes:
-        rows: every complete, valid row in file order.
-        partial_tail: bytes of a last line lacking its newline (a cut-short write), or None.
-    """
-
-    rows: list[RecordingRow]
-    partial_tail: bytes | None
+_HEADER_LINE = HEADER_LINE.encode("ascii")
 
 
 def format_row(t: float, reply: Reply) -> bytes:
-    """One CSV line (with newline) for ``reply`` received at ``t`` (s)."""
-    return (
-        f"{t:.6f},{reply.type},{reply.location},{reply.node},"
-        f"{reply.encoder},{reply.x},{reply.y},{reply.z}\n"
+    """One CSV line (with newline) for ``reply`` received at ``t`` [s]."""
+    return _csv_row(
+        t, reply.location, reply.node, reply.encoder, reply.x, reply.y, reply.z, reply.type
     ).encode("ascii")
 
 
@@ -166,53 +142,60 @@ class RecordingWriter:
         self.close()
 
 
-def _parse_row(text: str, source: str, line: int) -> RecordingRow:
-    fields = text.split(",")
-    if len(fields) != 8:
-        raise FormatError(f"expected 8 fields, got {len(fields)}", source=source, line=line)
-    try:
-        t = float(fields[0])
-    except ValueError:
-        t = math.nan
-    if not math.isfinite(t):
-        raise FormatError(
-            f"not a finite number: {fields[0]!r}", source=source, line=line, field="t"
-        )
-    ints = []
-    for name, value in zip(("node", "encoder", "x", "y", "z"), fields[3:], strict=True):
-        try:
-            ints.append(int(value))
-        except ValueError:
-            raise FormatError(
-                f"not an integer: {value!r}", source=source, line=line, field=name
-            ) from None
-    try:
-        return RecordingRow(t, Reply(fields[1], fields[2], *ints))
-    except FormatError as e:
-        raise FormatError(str(e), source=source, line=line, field=e.field) from None
+@dataclass(frozen=True)
+class RecordingRow:
+    """One recorded reply (deprecated with :func:`read_recording`).
+
+    Attributes:
+        t: host timestamp (s since the client started).
+        reply: the reply; its ``seq`` is not recorded and reads back as 0.
+    """
+
+    t: float
+    reply: Reply
+
+
+@dataclass(frozen=True)
+class RecordingContents:
+    """What :func:`read_recording` found (deprecated with it).
+
+    Attributes:
+        rows: every complete, valid row in file order.
+        partial_tail: bytes of a last line lacking its newline (a cut-short write), or None.
+    """
+
+    rows: list[RecordingRow]
+    partial_tail: bytes | None
 
 
 def read_recording(path: str | os.PathLike[str]) -> RecordingContents:
-    """Read and validate a recording, reporting a partial last line.
+    """The rows of a recording and its partial last line, as olearm 0.1 read them.
+
+    Deprecated since 0.2: use :func:`olearm.recording.read_recording` (one reader of the
+    format; ``allow_truncated=True`` for a cut-short file). This wrapper parses with the
+    same codec.
 
     Raises:
         FormatError: wrong header, or a malformed complete line (names the line and field).
     """
+    warnings.warn(
+        "olearm.network.recorder.read_recording is deprecated since olearm 0.2: use "
+        "olearm.recording.read_recording",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     source = str(path)
     data = Path(path).read_bytes()
     lines = data.split(b"\n")
     partial = lines.pop() or None
     if not lines:
         raise FormatError(f"no complete header line, expected {HEADER!r}", source=source, line=1)
-    if lines[0].rstrip(b"\r") != HEADER.encode("ascii"):
-        raise FormatError(
-            f"header is {lines[0][:80]!r}, expected {HEADER!r}", source=source, line=1
-        )
-    rows = []
-    for number, raw in enumerate(lines[1:], start=2):
-        try:
-            text = raw.rstrip(b"\r").decode("ascii")
-        except UnicodeDecodeError:
-            raise FormatError("line is not ASCII", source=source, line=number) from None
-        rows.append(_parse_row(text, source, number))
+    try:
+        text = [ln.decode("ascii") + "\n" for ln in lines]
+    except UnicodeDecodeError:
+        raise FormatError("a line is not ASCII", source=source) from None
+    rows = [
+        RecordingRow(r.t, Reply(r.type, r.location, r.node, r.encoder, r.x, r.y, r.z))
+        for _, r in iter_rows(text, AccelSpec(), source)
+    ]
     return RecordingContents(rows, partial)

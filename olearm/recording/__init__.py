@@ -11,7 +11,23 @@ from typing import TYPE_CHECKING
 from olearm._package import lazy_exports
 
 if TYPE_CHECKING:
-    from olearm.recording.codec import HEADER, read_recording, write_recording
+    from olearm.recording.codec import (
+        HEADER,
+        HEADER_LINE,
+        ReplyRow,
+        format_recording,
+        format_row,
+        iter_rows,
+        parse_recording,
+        parse_row,
+    )
+    from olearm.recording.files import (
+        RECORDING_SUFFIXES,
+        read_recording,
+        recording_suffix,
+        sidecar_path,
+        write_recording,
+    )
     from olearm.recording.model import (
         LOCATIONS,
         NODES,
@@ -24,14 +40,24 @@ if TYPE_CHECKING:
 
 __all__ = [
     "HEADER",
+    "HEADER_LINE",
     "LOCATIONS",
     "NODES",
+    "RECORDING_SUFFIXES",
     "AlignedSamples",
     "DeviceConstants",
     "NodeStream",
     "Recording",
     "RecordingMeta",
+    "ReplyRow",
+    "format_recording",
+    "format_row",
+    "iter_rows",
+    "parse_recording",
+    "parse_row",
     "read_recording",
+    "recording_suffix",
+    "sidecar_path",
     "write_recording",
 ]
 
@@ -41,13 +67,23 @@ __getattr__, __dir__ = lazy_exports(
         "AlignedSamples": ".model",
         "DeviceConstants": ".model",
         "HEADER": ".codec",
+        "HEADER_LINE": ".codec",
         "LOCATIONS": ".model",
         "NODES": ".model",
         "NodeStream": ".model",
+        "RECORDING_SUFFIXES": ".files",
         "Recording": ".model",
         "RecordingMeta": ".model",
-        "read_recording": ".codec",
-        "write_recording": ".codec",
+        "ReplyRow": ".codec",
+        "format_recording": ".codec",
+        "format_row": ".codec",
+        "iter_rows": ".codec",
+        "parse_recording": ".codec",
+        "parse_row": ".codec",
+        "read_recording": ".files",
+        "recording_suffix": ".files",
+        "sidecar_path": ".files",
+        "write_recording": ".files",
     },
     {
         "atomic_write_text": "olearm._files",

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from olearm.arm.spec import JOINT_NAMES
 from olearm.errors import FormatError, OlearmError, UnknownNameError
+from olearm.estimation.angles import read_angles_csv
 from olearm.stats.study_model import Study
 
 __all__ = [
@@ -70,7 +71,6 @@ UE_ADL_RATE_HZ = 100.0
 
 _SUBJECT_RE = re.compile(r"ADL\d{3}")
 _UE_ADL_FILE_RE = re.compile(r"ADL\d{3}[A-Z]R\d+angles\.csv")
-_UNIT_SUFFIXES = {"_deg": True, "_rad": False}
 
 
 def _read_table(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -189,42 +189,11 @@ def _read_ue_adl_file(path: Path) -> FloatArray:
     return _columns(path, header, body, [header.index(c) for c in UE_ADL_COLUMNS])
 
 
-def _estimate_columns(path: Path, header: list[str]) -> tuple[list[str], list[bool], int | None]:
-    joints: list[str] = []
-    in_deg: list[bool] = []
-    t_col = None
-    for name in header:
-        if name == "t":
-            t_col = header.index(name)
-            continue
-        base, deg = name, False
-        for suffix, is_deg in _UNIT_SUFFIXES.items():
-            if name.endswith(suffix) and len(name) > len(suffix):
-                base, deg = name[: -len(suffix)], is_deg
-        if not base or base in joints:
-            raise FormatError(f"empty or duplicate joint column {name!r}", source=str(path))
-        joints.append(base)
-        in_deg.append(deg)
-    if not joints:
-        raise FormatError("no joint columns", source=str(path))
-    return joints, in_deg, t_col
-
-
 def _read_estimate_file(path: Path) -> tuple[list[str], FloatArray, FloatArray | None]:
-    header, body = _read_table(path)
-    joints, in_deg, t_col = _estimate_columns(path, header)
-    idx = [i for i, h in enumerate(header) if i != t_col]
-    keep = [k for k, j in enumerate(joints) if not j.endswith("_sd")]
-    values = _columns(path, header, body, [idx[k] for k in keep])
-    joints = [joints[k] for k in keep]
-    in_deg = [in_deg[k] for k in keep]
-    values[:, in_deg] = np.deg2rad(values[:, in_deg])
-    if t_col is None:
-        return joints, values, None
-    t = _columns(path, header, body, [t_col])[:, 0]
-    if np.any(np.diff(t) <= 0):
-        raise FormatError("times must be strictly increasing", source=str(path), field="t")
-    return joints, values, t
+    table = read_angles_csv(path)
+    if table.q.shape[0] < 2:
+        raise FormatError("a trial needs at least 2 data rows, got 1", source=str(path))
+    return list(table.joint_names), table.q, table.t
 
 
 def load_estimates(root: str | Path, sample_rate_hz: float | None = None) -> Study:

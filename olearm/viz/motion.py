@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
+from olearm.estimation.angles import read_angles_csv
 
 __all__ = ["Motion", "as_motion", "read_motion_csv"]
 
@@ -182,9 +183,8 @@ def as_motion(obj: object, label: str | None = None) -> Motion:
 
 
 def read_motion_csv(path: str | Path, label: str | None = None) -> Motion:
-    """Read a joint-angle CSV: ``t,<joint>_deg,...[,<joint>_sd_deg,...]`` (degrees).
-
-    Both what ``Estimate.to_csv`` writes and the ``*.truth.csv`` of ``olearm simulate``.
+    """Read a joint-angle CSV (:mod:`olearm.estimation.angles`): what ``Estimate.to_csv``
+    writes and the ``*.truth.csv`` of ``olearm simulate``.
 
     Args:
         path: the CSV file.
@@ -194,45 +194,17 @@ def read_motion_csv(path: str | Path, label: str | None = None) -> Motion:
         The motion, angles in radians.
 
     Raises:
-        FormatError: unreadable file, first column not 't', a column that is neither
-            ``<joint>_deg`` nor ``<joint>_sd_deg``, an SD without its angle, rows whose
-            length differs from the header.
-        OlearmError: no joint columns, non-finite or non-increasing values.
+        FormatError: a malformed file (see :func:`~olearm.estimation.angles.read_angles_csv`)
+            or one without a ``t`` column.
+        OlearmError: arrays the motion refuses.
     """
+    table = read_angles_csv(path)
     p = Path(path)
-    try:
-        with p.open() as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise FormatError(f"cannot read joint angles: {exc}", source=str(p)) from exc
-    if header[0] != "t":
+    if table.t is None:
         raise FormatError("the first column must be 't' (seconds)", source=str(p), line=1)
-    angles: dict[str, int] = {}
-    sds: dict[str, int] = {}
-    for col, h in enumerate(header[1:], start=1):
-        if h.endswith("_sd_deg"):
-            sds[h[: -len("_sd_deg")]] = col
-        elif h.endswith("_deg"):
-            angles[h[: -len("_deg")]] = col
-        else:
-            raise FormatError("not '<joint>_deg' or '<joint>_sd_deg'", source=str(p), field=h)
-    if not angles:
-        raise FormatError("no '<joint>_deg' columns", source=str(p), line=1)
-    for j in sds:
-        if j not in angles:
-            raise FormatError(f"SD of '{j}' without its angle column", source=str(p), field=j)
-    if data.shape[1] != len(header):
-        raise FormatError(
-            f"{data.shape[1]} values per row, the header has {len(header)} columns", source=str(p)
-        )
-    names = tuple(angles)
-    q = np.deg2rad(data[:, [angles[j] for j in names]])
-    sd = np.full_like(q, np.nan)
-    for k, j in enumerate(names):
-        if j in sds:
-            sd[:, k] = np.deg2rad(data[:, sds[j]])
     try:
-        return Motion(data[:, 0], q, names, sd, p.name if label is None else label)
+        return Motion(
+            table.t, table.q, table.joint_names, table.q_sd, p.name if label is None else label
+        )
     except OlearmError as exc:
         raise OlearmError(f"{p}: {exc}") from exc

@@ -1,0 +1,115 @@
+"""``olearm bench``: the accuracy and speed benchmark (JSON), or with ``--calibration`` how well
+calibration sessions recover simulated subjects."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from typing import Any
+
+from olearm.cli.common import standalone
+
+__all__ = ["DESCRIPTION", "HELP", "NAME", "configure", "main", "run"]
+
+NAME = "bench"
+HELP = "accuracy and speed benchmark"
+DESCRIPTION = __doc__ or HELP
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="tiny datasets (smoke test)")
+    p.add_argument("-o", "--output", help="also write the JSON here")
+    p.add_argument(
+        "--methods", help="comma-separated subset of ekf,smoother,fixed_lag,paper,ekf_naive"
+    )
+    p.add_argument(
+        "--no-fitted", action="store_true", help="skip tracking with fitted calibrations"
+    )
+    p.add_argument(
+        "--seed", type=int, help="re-seed the simulated data (default: the reported seeds)"
+    )
+    p.add_argument(
+        "--calibration",
+        action="store_true",
+        help="score calibration fits against simulated subjects instead of tracking",
+    )
+    p.add_argument("--subjects", type=int, help="subjects of --calibration (default 20)")
+    p.add_argument(
+        "--first-subject",
+        type=int,
+        default=0,
+        help="--calibration: first subject id (ids first .. first + subjects - 1)",
+    )
+    p.add_argument(
+        "--session", default="default", help="session plan of --calibration: default, thorough"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status."""
+    from olearm._files import atomic_write_text
+    from olearm.arm.spec import JOINT_NAMES
+    from olearm.bench.tracking import BENCH_METHODS, format_table, run_bench
+
+    if args.calibration:
+        from olearm.bench import calibration as calibration_bench
+
+        n = args.subjects or (2 if args.quick else 20)
+        res = calibration_bench.run(
+            n,
+            args.session,
+            progress=not args.json,
+            subject_ids=range(args.first_subject, args.first_subject + n),
+        )
+    else:
+        methods = tuple(args.methods.split(",")) if args.methods else BENCH_METHODS
+        res = run_bench(
+            quick=args.quick,
+            progress=not args.json,
+            methods=methods,
+            fitted=not args.no_fitted,
+            seed=args.seed,
+        )
+    text = json.dumps(res, indent=2)
+    if args.output:
+        atomic_write_text(args.output, text + "\n")
+    if args.json:
+        print(text)
+    elif args.calibration:
+        print(_calibration_table(res["calibration"]))  # type: ignore[arg-type]
+    else:
+        ds = res["datasets"]
+        assert isinstance(ds, dict)
+        print(format_table({k: v["methods"] for k, v in ds.items()}, JOINT_NAMES))
+    return 0
+
+
+def _calibration_table(c: dict[str, Any]) -> str:
+    lines = [
+        f"session {c['session']!r}: {c['holds']} holds, {c['session_duration_s']:.0f} s; "
+        f"{c['subjects']} subjects; fit {c['fit_time_s_mean']:.2f} s each",
+        f"{'OLE joint':<16} {'held-out RMS':>12} {'worst':>7} {'<=1 deg':>8}"
+        f" | between gestures: {'worst':>7} {'<=1 deg':>8}",
+    ]
+    for j, o in c["ole"].items():
+        lines.append(
+            f"{j:<16} {o['held_out_rms_deg_pooled']:>11.2f}° "
+            f"{o['held_out_rms_deg_worst_subject']:>6.2f}° {o['subjects_within_1deg']:>8}"
+            f" | {'':>18}{o['between_gestures_rms_deg_worst_subject']:>6.2f}°"
+            f" {o['between_gestures_subjects_within_1deg']:>8}"
+        )
+    lines.append(f"{'module':<16} {'mount mean':>12} {'max':>7} {'<=1 deg':>8} {'bias max':>9}")
+    for f, a in c["accel"].items():
+        lines.append(
+            f"{f:<16} {a['mounting_error_deg_mean']:>11.2f}° {a['mounting_error_deg_max']:>6.2f}° "
+            f"{a['subjects_mounting_within_1deg']:>8} {a['bias_error_mg_max']:>6.1f} mg"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``olearm bench`` as a program of its own."""
+    return standalone(NAME, DESCRIPTION, configure, run, argv)

@@ -1,0 +1,76 @@
+"""``olearm track``: a recording -> joint angles (CSV, optionally an OpenSim .mot), by any
+method, optionally shown in the viewer as it is tracked."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+from olearm.cli.common import load_calibration_arg, standalone
+from olearm.errors import OlearmError
+
+__all__ = ["DESCRIPTION", "HELP", "NAME", "configure", "main", "run"]
+
+NAME = "track"
+HELP = "recording (.csv/.csv.gz) -> joint angles CSV"
+DESCRIPTION = __doc__ or HELP
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the command's arguments."""
+    from olearm.estimation.methods import METHODS
+
+    p.add_argument("recording")
+    p.add_argument("-o", "--output", required=True, help="angles CSV to write")
+    p.add_argument("--method", default="ekf", choices=list(METHODS))
+    p.add_argument("--calibration", help="subject calibration JSON (olearm calibrate)")
+    p.add_argument("--mot", help="also write an OpenSim .mot file")
+    p.add_argument("--allow-truncated", action="store_true", help="drop a truncated last line")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--view", action="store_true", help="show the arm in meshcat as it is tracked")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command; returns the exit status."""
+    from olearm.estimation.tracking import track
+    from olearm.recording.files import read_recording
+
+    out = Path(args.output)
+    for target in (out, *((Path(args.mot),) if args.mot else ())):
+        if target.is_dir():
+            raise OlearmError(f"output {target} is a directory; give a file name")
+        if target.exists() and target.resolve() == Path(args.recording).resolve():
+            raise OlearmError(f"output {target} is the input recording; give another name")
+    rec = read_recording(args.recording, allow_truncated=args.allow_truncated)
+    cal = load_calibration_arg(args.calibration)
+    steps = max(len(st) for st in rec.streams.values())  # ~ polling cycles, without binning
+    if args.view:
+        from olearm.estimation.tracking import prepare, track_measurements
+        from olearm.viz import LiveViewer
+
+        arm, meas, colliding = prepare(rec, calibration=cal)
+        with LiveViewer(arm, pace=True) as viewer:
+            print(f"viewer: {viewer.url}")
+            est = track_measurements(meas, arm, args.method, on_step=viewer.step_callback(meas.t))
+        est.counts["colliding_replies"] = colliding
+    else:
+        est = track(
+            rec, calibration=cal, method=args.method, progress=steps > 2000 and not args.quiet
+        )
+    est.to_csv(out)
+    msg = f"wrote {out}: {est.t.size} steps, method {args.method}"
+    if args.mot:
+        est.to_mot(args.mot)
+        msg += f", and {args.mot}"
+    kinds = ("gated", "saturated", "implausible", "colliding")
+    gated = {k: v for k, v in est.counts.items() if k.startswith(kinds) and v}
+    if gated:
+        msg += f"; {gated}"
+    print(msg)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``olearm track`` as a program of its own."""
+    return standalone(NAME, DESCRIPTION, configure, run, argv)

@@ -1,0 +1,213 @@
+"""Joint-angle files: the one reader and writer of the angle CSV.
+
+What ``olearm track`` and ``olearm live`` write, the ``*.truth.csv`` of ``olearm simulate``,
+and the per-trial files of a study all share one format: a header row, then one row per
+sample::
+
+    t,shoulder_plane_deg,...,wrist_deviation_deg,shoulder_plane_sd_deg,...,wrist_deviation_sd_deg
+    0.000000,31.204517,...
+
+Columns: ``t`` [s] (optional when reading); per joint ``<joint>_deg`` [deg] (also read:
+``<joint>_rad`` and a bare ``<joint>`` [rad]); optionally its standard deviation
+``<joint>_sd_deg`` (or ``<joint>_sd_rad``), ``nan`` where a method gives none. Column order
+is free. Values are written with 6 decimals.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from olearm._files import atomic_write_text
+from olearm.errors import FormatError, OlearmError
+
+__all__ = [
+    "AngleTable",
+    "angles_header",
+    "format_angle_rows",
+    "read_angles_csv",
+    "write_angles_csv",
+]
+
+
+@dataclass(frozen=True)
+class AngleTable:
+    """The contents of an angle file, in SI units.
+
+    Attributes:
+        t: sample times [s], (n,), or None if the file has no ``t`` column.
+        joint_names: the joints, in file order.
+        q: joint angles [rad], (n, nj).
+        q_sd: their standard deviations [rad], (n, nj), NaN where the file has none.
+        has_sd: whether the file has any SD column.
+        source: the file.
+    """
+
+    t: np.ndarray | None
+    joint_names: tuple[str, ...]
+    q: np.ndarray
+    q_sd: np.ndarray
+    has_sd: bool
+    source: str
+
+
+def angles_header(joint_names: Sequence[str], with_sd: bool = True) -> str:
+    """The header line (with its newline): ``t``, the angles, then their SDs."""
+    cols = [f"{j}_deg" for j in joint_names]
+    if with_sd:
+        cols += [f"{j}_sd_deg" for j in joint_names]
+    return ",".join(["t", *cols]) + "\n"
+
+
+def format_angle_rows(t: np.ndarray, q: np.ndarray, q_sd: np.ndarray | None = None) -> str:
+    """Data lines for samples: ``t`` [s], ``q`` [rad] (n, nj) and ``q_sd`` [rad], in degrees."""
+    t = np.atleast_1d(np.asarray(t, float))
+    cols = [t[:, None], np.rad2deg(np.atleast_2d(q))]
+    if q_sd is not None:
+        cols.append(np.rad2deg(np.atleast_2d(q_sd)))
+    data = np.hstack(cols)
+    return "".join(",".join(f"{v:.6f}" for v in row) + "\n" for row in data)
+
+
+def write_angles_csv(
+    path: str | Path,
+    t: np.ndarray,
+    joint_names: Sequence[str],
+    q: np.ndarray,
+    q_sd: np.ndarray | None = None,
+) -> None:
+    """Write an angle file atomically (see the module docstring).
+
+    Args:
+        path: file to write.
+        t: times [s], (n,).
+        joint_names: the nj joints.
+        q: angles [rad], (n, nj).
+        q_sd: their SDs [rad], (n, nj), or None for no SD columns.
+    """
+    text = angles_header(joint_names, q_sd is not None) + format_angle_rows(t, q, q_sd)
+    atomic_write_text(path, text)
+
+
+def _columns(
+    header: list[str], source: str
+) -> tuple[int | None, list[tuple[str, int, bool]], dict[str, tuple[int, bool]]]:
+    """t column, angle columns (joint, col, degrees) and SD columns {joint: (col, degrees)}."""
+    t_col = None
+    angles: list[tuple[str, int, bool]] = []
+    sds: dict[str, tuple[int, bool]] = {}
+    for col, name in enumerate(header):
+        if name == "t":
+            if t_col is not None:
+                raise FormatError("two 't' columns", source=source, line=1, field="t")
+            t_col = col
+            continue
+        deg = name.endswith("_deg")
+        base = name[:-4] if deg else name[:-4] if name.endswith("_rad") else name
+        if base.endswith("_sd"):
+            joint = base[:-3]
+            if not joint or joint in sds:
+                raise FormatError(f"empty or duplicate SD column {name!r}", source=source, line=1)
+            sds[joint] = (col, deg)
+            continue
+        if not base or base in {a[0] for a in angles}:
+            raise FormatError(f"empty or duplicate joint column {name!r}", source=source, line=1)
+        angles.append((base, col, deg))
+    if not angles:
+        raise FormatError("no joint columns ('<joint>_deg')", source=source, line=1)
+    names = {a[0] for a in angles}
+    for joint, (col, _) in sds.items():
+        if joint not in names:
+            raise FormatError(
+                f"SD of '{joint}' without its angle column",
+                source=source,
+                line=1,
+                field=header[col],
+            )
+    return t_col, angles, sds
+
+
+def _numbers(body: list[tuple[int, list[str]]], header: list[str], source: str) -> np.ndarray:
+    """The body as floats, refusing a cell that is not a number by line and field."""
+    try:
+        return np.array([row for _, row in body], dtype=float).reshape(len(body), len(header))
+    except ValueError:
+        pass
+    for line, row in body:
+        for name, cell in zip(header, row, strict=True):
+            try:
+                float(cell)
+            except ValueError:
+                raise FormatError(
+                    f"not a number: {cell!r}", source=source, line=line, field=name
+                ) from None
+    raise FormatError(
+        "unreadable numbers", source=source
+    )  # pragma: no cover (numpy and float agree)
+
+
+def read_angles_csv(path: str | Path) -> AngleTable:
+    """Read an angle file (see the module docstring).
+
+    Raises:
+        FormatError: unreadable, empty, a header without joint columns or with a column
+            twice, an SD without its angle, a row of another length, a cell that is not a
+            number, a missing angle or time, times that do not increase; naming the line
+            and the column.
+    """
+    p = Path(path)
+    source = str(p)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"cannot read joint angles ({exc})", source=source) from exc
+    rows = [
+        (i + 1, r)
+        for i, r in enumerate(csv.reader(text.splitlines()))
+        if r and any(c.strip() for c in r)
+    ]
+    if not rows:
+        raise FormatError("empty file", source=source)
+    header = [h.strip() for h in rows[0][1]]
+    body = rows[1:]
+    if not body:
+        raise FormatError("no data rows after the header", source=source)
+    for line, row in body:
+        if len(row) != len(header):
+            raise FormatError(
+                f"{len(row)} fields, the header has {len(header)}", source=source, line=line
+            )
+    t_col, angles, sds = _columns(header, source)
+    data = _numbers(body, header, source)
+    must_be_finite = [c for _, c, _ in angles] + ([t_col] if t_col is not None else [])
+    bad = ~np.isfinite(data[:, must_be_finite])
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise FormatError(
+            f"missing value {body[r][1][must_be_finite[c]]!r}",
+            source=source,
+            line=body[r][0],
+            field=header[must_be_finite[c]],
+        )
+    t = None
+    if t_col is not None:
+        t = data[:, t_col]
+        if np.any(np.diff(t) <= 0):
+            i = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            raise FormatError(
+                "times must be strictly increasing", source=source, line=body[i][0], field="t"
+            )
+    q = np.empty((data.shape[0], len(angles)))
+    sd = np.full_like(q, np.nan)
+    for k, (joint, col, deg) in enumerate(angles):
+        q[:, k] = np.deg2rad(data[:, col]) if deg else data[:, col]
+        if joint in sds:
+            sc, sdeg = sds[joint]
+            sd[:, k] = np.deg2rad(data[:, sc]) if sdeg else data[:, sc]
+    if np.any(sd < 0):
+        raise OlearmError(f"{source}: a standard deviation is negative")
+    return AngleTable(t, tuple(a[0] for a in angles), q, sd, bool(sds), source)
