@@ -113,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return standalone(NAME, DESCRIPTION, configure, run, argv)
 
 
-def add_live_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_live_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``live`` to a subparsers object (olearm 0.1's way; :mod:`olearm.cli.app` now uses
     :func:`configure`)."""
     configure(sub.add_parser(NAME, help=HELP, description=DESCRIPTION))
