@@ -13,6 +13,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from olearm.arm.model import ArmModel
+from olearm.arm.rotations import rotation_from_correlation
 from olearm.arm.spec import SENSOR_FRAMES
 from olearm.calibration.bundle_adjustment import HOLD_DIRECTION_SD_DEG, bundle, gravity
 from olearm.errors import CalibrationError
@@ -27,13 +28,6 @@ __all__ = [
 def rms(x: np.ndarray) -> float:
     """Root mean square of all entries (NaN for none), in the unit of x."""
     return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")
-
-
-def _kabsch(v: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Rotation R minimising sum |u_i - R v_i|² (Wahba's problem)."""
-    U, _, Vt = np.linalg.svd(u.T @ v)
-    d = np.sign(np.linalg.det(U @ Vt))
-    return np.asarray(U @ np.diag([1.0, 1.0, d]) @ Vt)
 
 
 _NAMES_DIAG = ("bias_x", "bias_y", "bias_z", "scale_x", "scale_y", "scale_z")
@@ -71,7 +65,7 @@ def _fit_module(
 
     a = least_squares(norm_resid, np.r_[np.zeros(3), np.ones(3)], method="lm")
     v = (r - a.x[:3]) / a.x[3:6]
-    R0 = _kabsch(v / np.linalg.norm(v, axis=1, keepdims=True), u)
+    R0 = rotation_from_correlation(u.T @ (v / np.linalg.norm(v, axis=1, keepdims=True)))
     sig = np.array([0.003, 0.003, math.radians(3.0)])  # |f| on body, on table; direction
 
     def resid(p: np.ndarray) -> np.ndarray:

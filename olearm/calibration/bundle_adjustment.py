@@ -13,6 +13,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from olearm.arm.model import ArmModel
+from olearm.arm.rotations import hat, right_jacobian
 from olearm.arm.spec import SENSOR_FRAMES
 from olearm.errors import OlearmError
 
@@ -38,20 +39,8 @@ def gravity_jac(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         R = np.asarray(d.oMf[fid].rotation)
         w = pin.getFrameJacobian(m, d, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:, :]
         u[k] = R[2]
-        du[k] = R.T @ (_hat(np.array([0.0, 0.0, 1.0])) @ w)  # d(Rᵀe_z)/dq = Rᵀ [e_z]x ω
+        du[k] = R.T @ (hat(np.array([0.0, 0.0, 1.0])) @ w)  # d(Rᵀe_z)/dq = Rᵀ [e_z]x ω
     return u, du
-
-
-def _hat(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _right_jacobian(phi: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(phi))
-    K = _hat(phi)
-    if th < 1e-8:
-        return np.eye(3) - 0.5 * K
-    return np.eye(3) - (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
 
 
 def _mounts(R0: np.ndarray, dg: np.ndarray) -> np.ndarray:
@@ -78,13 +67,13 @@ def _blocks(
     """
     n, nq = q_ref.shape
     R = _mounts(R0, dg)
-    Jr = [_right_jacobian(dg[3 * k : 3 * k + 3]) for k in range(3)]
+    Jr = [right_jacobian(dg[3 * k : 3 * k + 3]) for k in range(3)]
     d, A, B = np.empty((n, 3, 3)), np.empty((n, 3, 3, 3)), np.empty((n, 3, 3, nq))
     for i in range(n):
         u, du = gravity_jac(arm, q_ref[i] + dq[i])
         for k in range(3):
             d[i, k] = R[k] @ v[i, k] - u[k]
-            A[i, k] = -R[k] @ _hat(v[i, k]) @ Jr[k]
+            A[i, k] = -R[k] @ hat(v[i, k]) @ Jr[k]
             B[i, k] = -du[k]
     return d, A, B
 

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from olearm.arm.model import GRAVITY_WORLD, ArmModel
+from olearm.arm.rotations import hat
 from olearm.arm.spec import SENSOR_FRAMES
 from olearm.estimation.kernels import accel_measurement_kernel
 
@@ -39,11 +40,6 @@ def _skew_pair(w: np.ndarray, v: np.ndarray) -> np.ndarray:
             [-w1, w0, 0.0, v1, -v0, 0.0],
         ]
     )
-
-
-def _skew(g: np.ndarray) -> np.ndarray:
-    g0, g1, g2 = g
-    return np.array([[0.0, -g2, g1], [g2, 0.0, -g0], [-g1, g0, 0.0]])
 
 
 _PAIR_SRC = np.array([0, 2, 1, 0, 5, 4, 2, 0, 0, 5, 0, 3, 1, 0, 0, 4, 3, 0])
@@ -131,7 +127,7 @@ class SensorModel:
             A = _skew_pair(w, vl)
             r = slice(3 * k, 3 * k + 3)
             f[r] = acc.linear + A[:, :3] @ vl - g_s
-            H[r, :nq] = a_dq[:3] + A @ v_dq - _skew(g_s) @ a_da[3:]
+            H[r, :nq] = a_dq[:3] + A @ v_dq - hat(g_s) @ a_da[3:]
             H[r, nq : 2 * nq] = a_dv[:3] + A @ a_da
             H[r, 2 * nq :] = a_da[:3]
         return f, H

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from olearm.arm.rotations import left_jacobian_inverse
 from olearm.arm.spec import JOINT_NAMES, JOINTS, SEGMENT_END_JOINT, SEGMENTS, SENSOR_PLACEMENTS
 from olearm.arm.urdf import CARRYING_ANGLE_JOINT
 from olearm.errors import OlearmError, ShapeError
@@ -89,17 +90,6 @@ def sensor_points(upper_arm_m: float, forearm_m: float) -> dict[str, FloatArray]
     return out
 
 
-def _hat(v: FloatArray) -> FloatArray:
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-
-
-def _jl_inv(phi: FloatArray) -> FloatArray:
-    th = float(np.linalg.norm(phi))
-    k = _hat(phi)
-    c = 1 / 12 if th < 1e-6 else 1 / th**2 - (1 + np.cos(th)) / (2 * th * np.sin(th))
-    return np.eye(3) - 0.5 * k + c * (k @ k)
-
-
 def _chain(q: FloatArray, carrying_angle: float = 0.0) -> FloatArray:
     """Cumulative rotations ``A[k]`` before joint ``k`` (``A[nq]`` = hand), ``(nq + 1, 3, 3)``."""
     step = Rotation.from_rotvec(_AXES * q[:, None]).as_matrix()
@@ -139,7 +129,7 @@ def _solve(
         r = fun(q).reshape(3, 3)
         out = np.zeros((3 * len(_SEG_END), _NQ))
         for s, end in enumerate(_SEG_END):
-            ji = _jl_inv(r[s])
+            ji = left_jacobian_inverse(r[s])
             for k in range(end):
                 out[3 * s : 3 * s + 3, k] = -ji @ (acc[end].T @ (acc[k] @ _AXES[k]))
         return out

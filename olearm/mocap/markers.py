@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline, PchipInterpolator
 from scipy.signal import butter, filtfilt
 
+from olearm.arm.rotations import rotation_from_correlation
 from olearm.errors import OlearmError, ShapeError
 from olearm.mocap.vicon import MarkerData
 
@@ -126,12 +127,8 @@ def _kabsch(local: FloatArray, world: FloatArray) -> tuple[FloatArray, FloatArra
     wz = np.where(np.isnan(world), 0.0, world)
     cw = np.einsum("nk,nkd->nd", wn, wz)
     cl = np.einsum("nk,kd->nd", wn, local)
-    h = np.einsum("nk,nki,nkj->nij", wn, local[None] - cl[:, None], wz - cw[:, None])
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("nji,nkj->nik", vt, u)))
-    fix = np.ones((len(d), 3))
-    fix[:, 2] = d
-    rot = np.einsum("nji,nj,nkj->nik", vt, fix, u)
+    corr = np.einsum("nk,nki,nkj->nij", wn, wz - cw[:, None], local[None] - cl[:, None])
+    rot = rotation_from_correlation(corr)
     t = cw - np.einsum("nij,nj->ni", rot, cl)
     err = np.einsum("nij,kj->nki", rot, local) + t[:, None] - wz
     rms = np.sqrt((np.einsum("nki,nki->nk", err, err) * wn).sum(axis=1))
