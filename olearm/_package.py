@@ -161,6 +161,9 @@ MOVED: dict[str, dict[str, str]] = _expand(
         "olearm.dh": {
             "olearm.arm.dh": "DHRow dh_robot dh_urdf_string table_i transform",
         },
+        "olearm.estimation.measurement": {
+            "olearm.sensors.specific_force": "SensorModel",
+        },
         "olearm.estimation.track": {
             "olearm.estimation.methods": "METHODS",
             "olearm.estimation.tracking": "MAX_DUPLICATE_FRACTION prepare track track_measurements",

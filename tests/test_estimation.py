@@ -15,8 +15,8 @@ from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
 from olearm.estimation.filter_model import FilterModel
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
-from olearm.estimation.measurement import SensorModel
 from olearm.recording.model import Recording, RecordingMeta
+from olearm.sensors.specific_force import SensorModel
 from olearm.simulation.synth import SensorErrorModel, simulate_trajectory
 from olearm.simulation.trajectory import JointTrajectory, min_jerk, paper_protocol
 

@@ -13,7 +13,7 @@ from olearm.arm.anthropometry import SegmentLengths
 from olearm.arm.model import GRAVITY_WORLD, ArmModel
 from olearm.arm.spec import JOINT_NAMES, SENSOR_FRAMES
 from olearm.arm.urdf import arm_urdf_string
-from olearm.estimation.measurement import SensorModel
+from olearm.sensors.specific_force import SensorModel
 
 
 @pytest.fixture(scope="module")

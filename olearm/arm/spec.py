@@ -52,6 +52,7 @@ __all__ = [
     "JOINTS",
     "JOINT_NAMES",
     "MIRROR",
+    "MODULES",
     "OLE_JOINTS",
     "R_SEGMENT_SENSOR",
     "SEGMENTS",
@@ -60,6 +61,7 @@ __all__ = [
     "SENSOR_FRAMES",
     "SENSOR_PLACEMENTS",
     "JointSpec",
+    "ModuleSpec",
     "SensorPlacement",
     "joint_angles_deg",
     "joint_index",
@@ -124,8 +126,33 @@ JOINTS: tuple[JointSpec, ...] = (
 )
 # fmt: on
 JOINT_NAMES: tuple[str, ...] = tuple(j.name for j in JOINTS)
-OLE_JOINTS: tuple[str, ...] = ("shoulder_plane", "elbow_flexion", "wrist_flexion")
-SENSOR_FRAMES: tuple[str, ...] = ("upper_arm_sensor", "forearm_sensor", "hand_sensor")
+
+
+@dataclass(frozen=True)
+class ModuleSpec:
+    """One body-worn module (a node of the sensor network, §III-IV).
+
+    Attributes:
+        node: its node ID on the CAN bus.
+        location: the location name in its messages (§III ``<location>``).
+        ole_joint: the joint its optical linear encoder spans.
+        frame: its sensor frame (where its accelerometer sits; see SENSOR_PLACEMENTS).
+    """
+
+    node: int
+    location: str
+    ole_joint: str
+    frame: str
+
+
+MODULES: tuple[ModuleSpec, ...] = (
+    ModuleSpec(1, "shoulder", "shoulder_plane", "upper_arm_sensor"),
+    ModuleSpec(2, "elbow", "elbow_flexion", "forearm_sensor"),
+    ModuleSpec(3, "wrist", "wrist_flexion", "hand_sensor"),
+)
+"""The three modules, in node order (upper arm, forearm, hand)."""
+OLE_JOINTS: tuple[str, ...] = tuple(m.ole_joint for m in MODULES)
+SENSOR_FRAMES: tuple[str, ...] = tuple(m.frame for m in MODULES)
 
 R_SEGMENT_SENSOR = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 

@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from olearm.errors import OlearmError, ShapeError
+from olearm.arm.spec import MODULES, OLE_JOINTS, SENSOR_FRAMES
+from olearm.errors import OlearmError, ShapeError, UnknownNameError
 from olearm.sensors.accel import STANDARD_GRAVITY, AccelErrors
+from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
 __all__ = [
     "NOMINAL_OLE_RADIUS_M",
@@ -60,6 +62,9 @@ class AccelCalibration:
         return self.errors.apply(f_true / STANDARD_GRAVITY)
 
 
+_MODULE_OF_NODE = {m.node: i for i, m in enumerate(MODULES)}
+
+
 @dataclass(frozen=True)
 class Measurements:
     """Calibrated measurements on the polling grid.
@@ -93,3 +98,33 @@ class Measurements:
             a = np.asarray(getattr(self, name))
             if a.shape != shape:
                 raise ShapeError(f"Measurements.{name}", str(shape), a.shape)
+
+    def stacked(self, layout: ChannelLayout = DEFAULT_LAYOUT) -> tuple[np.ndarray, np.ndarray]:
+        """The measurements as the estimator stacks them, channel by channel.
+
+        Args:
+            layout: the channels.
+
+        Returns:
+            z (m, layout.n_rows), NaN where absent, in the channels' units; and usable
+            (m, len(layout)): the node replied and the reading is finite (and, for an
+            accelerometer, not saturated).
+        """
+        m = np.asarray(self.t).size
+        z = np.full((m, layout.n_rows), np.nan)
+        usable = np.zeros((m, len(layout)), bool)
+        for i, c in enumerate(layout.channels):
+            rows = layout.rows(i)
+            node = _MODULE_OF_NODE[c.node]
+            if c.kind == "ole":
+                k = OLE_JOINTS.index(c.target)
+                z[:, rows] = self.ole_angle[:, k : k + 1]
+                usable[:, i] = self.present[:, node] & np.isfinite(self.ole_angle[:, k])
+            elif c.kind == "accel":
+                k = SENSOR_FRAMES.index(c.target)
+                z[:, rows] = self.f_sensor[:, k]
+                finite = np.all(np.isfinite(self.f_sensor[:, k]), axis=1)
+                usable[:, i] = self.present[:, node] & finite & ~self.accel_saturated[:, k]
+            else:
+                raise UnknownNameError("channel kind", c.kind, ["ole", "accel"])
+        return z, usable

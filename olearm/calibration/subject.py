@@ -129,13 +129,19 @@ class SubjectCalibration:
         return load_calibration(path)
 
     def apply(
-        self, rec: Recording | AlignedSamples, device: DeviceConstants | None = None
+        self,
+        rec: Recording | AlignedSamples,
+        device: DeviceConstants | None = None,
+        *,
+        warn: bool = True,
     ) -> Measurements:
         """Counts -> calibrated measurements on the polling grid.
 
         Args:
             rec: a recording (binned with its own rate) or already aligned samples.
             device: device constants; the recording's own if None.
+            warn: warn about OLE readings beyond the calibrated range (a live tracker,
+                calibrating one cycle at a time, counts them instead).
 
         Returns:
             The measurements.
@@ -149,7 +155,7 @@ class SubjectCalibration:
         ole = np.full(al.encoder.shape, np.nan)
         for k, j in enumerate(OLE_JOINTS):
             ok = al.present[:, k]
-            ole[ok, k] = self.ole[j].counts_to_angle(al.encoder[ok, k])
+            ole[ok, k] = self.ole[j].counts_to_angle(al.encoder[ok, k], warn=warn)
         f = np.full(al.accel.shape, np.nan)
         spec = dev.accel
         sat = np.zeros(al.present.shape, bool)

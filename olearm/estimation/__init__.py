@@ -29,13 +29,7 @@ if TYPE_CHECKING:
     from olearm.estimation.estimate import Estimate
     from olearm.estimation.filter_model import PROCESS_MODELS, EkfConfig, FilterModel, Layout
     from olearm.estimation.kalman import GatedEKF, GateResult, constant_acceleration, gate, singer
-    from olearm.estimation.kernels import (
-        accel_measurement_kernel,
-        clamp_to_limits,
-        sparse_predict,
-        symmetric_update,
-    )
-    from olearm.estimation.measurement import SensorModel
+    from olearm.estimation.kernels import clamp_to_limits, sparse_predict, symmetric_update
     from olearm.estimation.methods import METHODS
     from olearm.estimation.naive import naive_update
     from olearm.estimation.paper import paper_method
@@ -63,9 +57,7 @@ __all__ = [
     "GateResult",
     "GatedEKF",
     "Layout",
-    "SensorModel",
     "StepResult",
-    "accel_measurement_kernel",
     "angles_header",
     "clamp_to_limits",
     "constant_acceleration",
@@ -105,9 +97,7 @@ __getattr__, __dir__ = lazy_exports(
         "METHODS": ".methods",
         "OLE_PLAUSIBLE_MARGIN_DEG": ".ekf",
         "PROCESS_MODELS": ".filter_model",
-        "SensorModel": ".measurement",
         "StepResult": ".ekf",
-        "accel_measurement_kernel": ".kernels",
         "angles_header": ".angles",
         "clamp_to_limits": ".kernels",
         "constant_acceleration": ".kalman",

@@ -24,6 +24,7 @@ from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
 from olearm.estimation.naive import naive_update
 from olearm.estimation.start import initial_fit
+from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
 __all__ = [
     "OLE_PLAUSIBLE_MARGIN_DEG",
@@ -43,13 +44,15 @@ class FilterRun:
         t: step times [s], (n,).
         x: posterior states (n, nx).
         sd: posterior SDs (n, nx).
-        innovation: innovations (n, 12), [OLE (3) rad, accel (9) m/s²], NaN where absent.
+        innovation: innovations (n, n_rows) in the channels' row order and units (by default
+            [OLE (3) rad, accel (9) m/s²]), NaN where absent.
         nis: NIS per step over the sensor rows used (n,), NaN where none was used.
         dof: sensor rows used per step (n,).
-        rejected: rejected blocks per step (n, 6): 3 OLE then 3 modules.
+        rejected: channels rejected by the gate per step (n, n_channels).
         saturated_skipped: module samples not used because saturated (3,).
         implausible_ole: OLE samples not used because impossible for the joint (3,).
         restarted: steps at which the filter restarted after a long silence (n,) bool.
+        layout: the sensor channels of ``innovation`` and ``rejected``.
         x_prior, P_prior, P_post, F: kept for the smoother when requested.
         info: time step, first step.
     """
@@ -64,6 +67,7 @@ class FilterRun:
     saturated_skipped: np.ndarray
     implausible_ole: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
     restarted: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    layout: ChannelLayout = field(default=DEFAULT_LAYOUT, repr=False)
     x_prior: np.ndarray | None = None
     P_prior: np.ndarray | None = None
     P_post: np.ndarray | None = None
@@ -74,10 +78,6 @@ class FilterRun:
 OLE_PLAUSIBLE_MARGIN_DEG = 30.0
 """An OLE angle further than this beyond its joint's limits is a fault, not used [deg]."""
 
-_BITS = 1 << np.arange(6)
-_NO_REJECTS = np.zeros(6, bool)
-_NO_REJECTS.flags.writeable = False
-
 
 @dataclass
 class StepResult:
@@ -86,10 +86,10 @@ class StepResult:
     Attributes:
         x: posterior state (nx,) (a view: copy it to keep it).
         innovation: innovation of the stacked rows used (len(layout.idx),).
-        rows: which of the 12 sensor rows the innovation's first entries are.
+        rows: which sensor rows the innovation's first entries are.
         nis: NIS over the sensor rows used (NaN if none).
         dof: sensor rows used.
-        rejected: rejected blocks (6,): 3 OLE then 3 modules.
+        rejected: channels rejected by the gate (n_channels,).
     """
 
     x: np.ndarray
@@ -112,7 +112,13 @@ class EkfTracker:
     """
 
     def __init__(
-        self, arm: ArmModel, cfg: EkfConfig | None, dt: float, *, naive: bool = False
+        self,
+        arm: ArmModel,
+        cfg: EkfConfig | None,
+        dt: float,
+        *,
+        naive: bool = False,
+        layout: ChannelLayout = DEFAULT_LAYOUT,
     ) -> None:
         if not arm.is_arm:
             raise OlearmError("the EKF needs the human arm model with its three sensor frames")
@@ -120,19 +126,26 @@ class EkfTracker:
             raise OlearmError(f"time step must be > 0 s, got {dt}")
         self.arm = arm
         self.cfg = cfg or EkfConfig()
-        self.fm = FilterModel(arm, self.cfg, dt)
+        self.fm = FilterModel(arm, self.cfg, dt, layout)
+        self.layout = self.fm.layout
         self.kf = GatedEKF(dim_x=self.fm.nx, dim_z=self.fm.H0.shape[0])
         self.kf.F, self.kf.Q = self.fm.F, self.fm.Q
         self.naive = naive
         self.started = False
         self.steps = 0
+        n = self.fm.n_sensor
         self._z = np.empty(self.fm.H0.shape[0])
-        self._z[12:] = self.fm.prior_mean
+        self._z[n:] = self.fm.prior_mean
         self._hx = np.empty_like(self._z)
         self._H = self.fm.H0.copy()
         self._layouts: dict[int, Layout] = {}
-        self._streak = np.zeros(6, np.int64)
+        self._bits = 1 << np.arange(len(self.layout), dtype=np.int64)
+        self._prior_bit = 1 << len(self.layout)
+        self._no_rejects = np.zeros(len(self.layout), bool)
+        self._no_rejects.flags.writeable = False
+        self._streak = np.zeros(len(self.layout), np.int64)
         self._streaking = False
+        self._ole_channels = self.layout.kind_indices("ole")
         ra = self.cfg.restart_after_s
         self.restart_steps = int(np.ceil(ra / dt - 1e-9)) if np.isfinite(ra) else 2**62
         margin = np.deg2rad(OLE_PLAUSIBLE_MARGIN_DEG)
@@ -164,6 +177,15 @@ class EkfTracker:
         """Current state covariance (nx, nx)."""
         return self.kf.P
 
+    def plausible(self, z: np.ndarray) -> np.ndarray:
+        """Which channels (..., n_channels) of stacked readings z (..., n_rows) could be
+        real: OLE angles within their joints' limits widened by
+        :data:`OLE_PLAUSIBLE_MARGIN_DEG` (see :meth:`plausible_ole`); others True."""
+        z = np.asarray(z, float)
+        out = np.ones((*z.shape[:-1], len(self.layout)), bool)
+        out[..., self._ole_channels] = self.plausible_ole(z[..., self.fm.ole_rows])
+        return out
+
     def plausible_ole(self, ole: np.ndarray) -> np.ndarray:
         """Which OLE angles [rad] (..., 3) a joint could have: within its limits widened by
         :data:`OLE_PLAUSIBLE_MARGIN_DEG` (False for NaN). A reading beyond is a fault (a
@@ -171,23 +193,22 @@ class EkfTracker:
         a = np.asarray(ole, float)
         return np.asarray((a >= self._ole_lo) & (a <= self._ole_hi))
 
-    def start(self, ole: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -> None:
+    def start(self, z: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Initialise from a first sample by a static fit.
 
         Args:
-            ole: OLE angles [rad] (3,), NaN where absent.
-            f: specific forces [m/s²] (3, 3), NaN where absent.
-            mask: usable blocks (6,) bool (3 OLE, 3 modules), e.g. False for a saturated
-                module; all finite ones if None. Implausible OLE angles are never used.
+            z: the stacked sensor readings (n_rows,), NaN where absent.
+            mask: usable channels (n_channels,), e.g. False for a saturated module; all
+                finite ones if None. Implausible OLE angles are never used.
         """
         nq = self.arm.nq
-        ole = np.array(ole, float)
-        f = np.array(f, float)
+        z = np.array(z, float)
+        usable = np.isfinite(z)
         if mask is not None:
-            ole[~np.asarray(mask[:3], bool)] = np.nan
-            f[~np.asarray(mask[3:], bool)] = np.nan
-        ole[~self.plausible_ole(ole)] = np.nan
-        q0, P_q = initial_fit(self.fm, ole, f, self.arm)
+            usable &= self.layout.expand(mask)
+        usable &= self.layout.expand(self.plausible(z))
+        z[~usable] = np.nan
+        q0, P_q = initial_fit(self.fm, z, self.arm)
         self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - nq)])[:, None]
         P0 = np.diag(self.fm.P0_diag)
         P0[:nq, :nq] += P_q  # init_sd_q on top of what the first sample leaves open
@@ -204,13 +225,12 @@ class EkfTracker:
         else:
             self.kf.predict_sparse()
 
-    def update(self, ole: np.ndarray, f9: np.ndarray, mask: np.ndarray) -> StepResult:
+    def update(self, z_sensor: np.ndarray, mask: np.ndarray) -> StepResult:
         """Update with one cycle's measurements.
 
         Args:
-            ole: OLE angles [rad] (3,).
-            f9: specific forces [m/s²] (9,), modules in SENSOR_FRAMES order.
-            mask: usable blocks (6,) bool: 3 OLE then 3 modules.
+            z_sensor: the stacked sensor readings (n_rows,), in the layout's units.
+            mask: usable channels (n_channels,) bool.
 
         Returns:
             The step's result; the state is clamped into the joint limits.
@@ -220,13 +240,12 @@ class EkfTracker:
         fm, kf, cfg, nq = self.fm, self.kf, self.cfg, self.arm.nq
         with_prior = self.steps % fm.prior_every == 0
         self.steps += 1
-        key = int(mask @ _BITS) + (64 if with_prior else 0)
+        key = int(mask @ self._bits) + (self._prior_bit if with_prior else 0)
         lay = self._layouts.get(key)
         if lay is None:
-            lay = self._layouts[key] = Layout(mask, nq, with_prior, fm.block_thr)
+            lay = self._layouts[key] = Layout(mask, self.layout, nq, with_prior, fm.block_thr)
         z = self._z
-        z[:3] = ole
-        z[3:12] = f9
+        z[: fm.n_sensor] = z_sensor
         s_thr, t_thr = lay.s_thr, lay.t_thr
         streak = self._streak
         if self._streaking:
@@ -251,12 +270,12 @@ class EkfTracker:
                 nis_rows=lay.n_meas if lay.with_prior else None,
                 thr_min=None if self._streaking else lay.thr_min,
             )
-        rej = _NO_REJECTS
+        rej = self._no_rejects
         if res.rejected_blocks or self._streaking:
-            rej = np.zeros(6, bool)
+            rej = np.zeros(len(self.layout), bool)
             if res.rejected_blocks:
                 rej[lay.block_ids[list(res.rejected_blocks)]] = True
-            seen = np.zeros(6, bool)
+            seen = np.zeros(len(self.layout), bool)
             seen[lay.block_ids] = True
             streak[rej] += 1
             streak[seen & ~rej] = 0
@@ -268,13 +287,14 @@ class EkfTracker:
 
 
 def measurement_masks(meas: Measurements, tracker: EkfTracker | None = None) -> np.ndarray:
-    """Usable blocks per step (n, 6): OLE present and finite (and plausible for the
-    tracker's arm, if given); module present, finite and not saturated."""
-    ole_ok = np.isfinite(meas.ole_angle) & meas.present
+    """Usable channels per step (n, n_channels): replied, finite, not saturated (see
+    :meth:`~olearm.calibration.model.Measurements.stacked`) and, for the tracker's arm if
+    given, plausible."""
+    layout = tracker.layout if tracker is not None else DEFAULT_LAYOUT
+    z, usable = meas.stacked(layout)
     if tracker is not None:
-        ole_ok &= tracker.plausible_ole(meas.ole_angle)
-    acc_ok = np.all(np.isfinite(meas.f_sensor), axis=2) & meas.present & ~meas.accel_saturated
-    return np.concatenate([ole_ok, acc_ok], axis=1)
+        usable &= tracker.plausible(z)
+    return usable
 
 
 def run_ekf(
@@ -314,28 +334,25 @@ def run_ekf(
     if dt <= 0 or np.any(np.abs(dts - dt) > tol):
         raise OlearmError("measurements must be on a uniform time grid (use Recording.aligned)")
     tracker = EkfTracker(arm, cfg, dt, naive=naive)
-    nx = tracker.fm.nx
-    masks = measurement_masks(meas, tracker)
+    layout, nx = tracker.layout, tracker.fm.nx
+    Z, readable = meas.stacked(layout)
+    plausible = tracker.plausible(Z)
+    masks = readable & plausible
     usable = np.asarray(masks.any(axis=1), bool)
     first = int(np.argmax(usable)) if usable.any() else 0
-    tracker.start(meas.ole_angle[first], meas.f_sensor[first], masks[first])
+    tracker.start(Z[first], masks[first])
     X = np.empty((n, nx))
     SD = np.empty((n, nx))
-    innov = np.full((n, 12), np.nan)
+    innov = np.full((n, layout.n_rows), np.nan)
     nis = np.full(n, np.nan)
     dof = np.zeros(n, np.int64)
-    rejected = np.zeros((n, 6), bool)
+    rejected = np.zeros((n, len(layout)), bool)
     if keep_covariances:
         Xp = np.empty((n, nx))
         Pp = np.empty((n, nx, nx))
         Pu = np.empty((n, nx, nx))
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
-    # masks[:, :3] is present & finite & plausible, so what it drops of the first two is this
-    implausible = np.sum(meas.present & np.isfinite(meas.ole_angle) & ~masks[:, :3], axis=0).astype(
-        np.int64
-    )
-    ole_z = meas.ole_angle
-    f_z = meas.f_sensor.reshape(n, 9)
+    implausible = np.sum(readable & ~plausible, axis=0)[layout.kind_indices("ole")].astype(np.int64)
     kf = tracker.kf
     restarted = np.zeros(n, bool)
     restart_steps = tracker.restart_steps
@@ -344,7 +361,7 @@ def run_ekf(
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
         ok = usable_at[i]
         if i > first and ok and silent >= restart_steps:
-            tracker.start(ole_z[i], meas.f_sensor[i], masks[i])
+            tracker.start(Z[i], masks[i])
             restarted[i] = True
         elif i > first:
             tracker.predict()
@@ -352,7 +369,7 @@ def run_ekf(
         if keep_covariances:
             Xp[i] = kf.x[:, 0]
             Pp[i] = kf.P
-        res = tracker.update(ole_z[i], f_z[i], masks[i])
+        res = tracker.update(Z[i], masks[i])
         rejected[i] = res.rejected
         innov[i, res.rows] = res.innovation[: res.rows.size]
         dof[i] = res.dof
@@ -364,7 +381,9 @@ def run_ekf(
         if on_step is not None:
             on_step(i, res.x)
     np.sqrt(SD, out=SD)
-    run = FilterRun(t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible, restarted)
+    run = FilterRun(
+        t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible, restarted, layout
+    )
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F
     run.info = {"dt": dt, "first_step": float(first)}

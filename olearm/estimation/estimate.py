@@ -11,6 +11,7 @@ import numpy as np
 from olearm._files import atomic_write_text
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
 from olearm.estimation.angles import read_angles_csv, write_angles_csv
+from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
 __all__ = ["Estimate"]
 
@@ -28,10 +29,12 @@ class Estimate:
         method: "ekf", "smoother", "paper", ...
         nis: normalised innovation squared per step (n,) (NaN if not applicable).
         dof: measurement rows per step (n,) (0 if not applicable).
-        innovation: innovations (n, 12) [OLE rad (3), accel m/s² (9)] (NaN if not
+        innovation: innovations (n, layout.n_rows) in the channels' row order and units (by
+            default OLE rad (3), accel m/s² (9); NaN if not applicable).
+        rejected: channels rejected by the gate per step (n, len(layout)) (False if not
             applicable).
-        rejected: gated blocks per step (n, 6) (False if not applicable).
         counts: summary counts (gated blocks per sensor, saturated samples, ...).
+        layout: the sensor channels behind ``innovation`` and ``rejected``.
     """
 
     t: np.ndarray
@@ -42,17 +45,19 @@ class Estimate:
     method: str
     nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
     dof: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    innovation: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
-    rejected: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), bool))
+    innovation: np.ndarray = field(default_factory=lambda: np.zeros((0, DEFAULT_LAYOUT.n_rows)))
+    rejected: np.ndarray = field(default_factory=lambda: np.zeros((0, len(DEFAULT_LAYOUT)), bool))
     counts: dict[str, int] = field(default_factory=dict)
+    layout: ChannelLayout = field(default=DEFAULT_LAYOUT, repr=False)
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t).shape[0]
+        rows, channels = self.layout.n_rows, len(self.layout)
         fill = {  # a method without a filter (the paper's) gets the documented "none"
             "nis": (np.full(n, np.nan), (n,)),
             "dof": (np.zeros(n, np.int64), (n,)),
-            "innovation": (np.full((n, 12), np.nan), (n, 12)),
-            "rejected": (np.zeros((n, 6), bool), (n, 6)),
+            "innovation": (np.full((n, rows), np.nan), (n, rows)),
+            "rejected": (np.zeros((n, channels), bool), (n, channels)),
         }
         for name, (empty, shape) in fill.items():
             a = np.asarray(getattr(self, name))

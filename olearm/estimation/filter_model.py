@@ -14,9 +14,10 @@ acceleration of the arm's root (thorax and shoulder girdle: the model's shoulder
 fixed, a real one is not), a first-order Gauss-Markov process with SD ``root_accel_sd`` and
 time constant ``root_accel_tau_s``; every module feels it, rotated into its own frame.
 
-Stacked measurement z = [OLE (3) | specific force (9) | neutral-pose prior (nq)]. The
-module reads ``h_k = exp(-[δ_k]) f_k ≈ f_k - δ_k × f_k`` with ``f_k`` from
-:class:`~olearm.estimation.measurement.SensorModel`.
+Stacked measurement z = [the sensor channels' rows | neutral-pose prior (nq)], the channels
+in :class:`~olearm.sensors.channels.ChannelLayout` order (by default OLE (3) | specific
+force (9)); each kind's h(x) and H(x) are :mod:`olearm.sensors.measurement` (a module reads
+``h_k = exp(-[δ_k]) f_k ≈ f_k - δ_k × f_k``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from olearm.arm.model import ArmModel
 from olearm.arm.spec import OLE_JOINTS
 from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.kalman import constant_acceleration, singer
-from olearm.estimation.measurement import SensorModel
+from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
+from olearm.sensors.measurement import AccelMeasurement, OleMeasurement, measurement_models
 
 __all__ = ["PROCESS_MODELS", "EkfConfig", "FilterModel", "Layout"]
 
@@ -103,10 +105,12 @@ class EkfConfig:
             _check_values(name, getattr(self, name), zero_ok=False)
         for name in ("sta_sd_deg", "root_accel_sd", "fixed_lag_s"):
             _check_values(name, getattr(self, name), zero_ok=True)
+        if np.size(self.ole_sd_rad) not in (1, len(OLE_JOINTS)):
+            raise OlearmError(
+                f"ole_sd_rad must be one value or {len(OLE_JOINTS)}, got {np.size(self.ole_sd_rad)}"
+            )
         if self.restart_after_s != np.inf:
             _check_values("restart_after_s", self.restart_after_s, zero_ok=False)
-        if np.size(self.ole_sd_rad) not in (1, 3):
-            raise OlearmError(f"ole_sd_rad must be one value or 3, got {np.size(self.ole_sd_rad)}")
         for name in ("prior_every", "max_rejects"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -129,16 +133,48 @@ def _check_values(name: str, value: object, zero_ok: bool) -> None:
 
 
 class FilterModel:
-    """Process and measurement model of the arm EKF at a fixed time step."""
+    """Process and measurement model of the arm EKF at a fixed time step, built from a list
+    of sensor channels.
 
-    def __init__(self, arm: ArmModel, cfg: EkfConfig, dt: float) -> None:
+    Args:
+        arm: the arm model.
+        cfg: tuning.
+        dt: time step [s].
+        layout: the sensor channels (:data:`olearm.sensors.channels.DEFAULT_LAYOUT`: the
+            three OLEs and the three accelerometers).
+
+    Attributes:
+        layout: the channels; the stacked measurement is their rows, then the neutral-pose
+            prior (nq rows).
+        models: each channel kind's measurement model (:mod:`olearm.sensors.measurement`).
+        n_sensor: sensor rows (before the prior).
+        nx: state dimension: ``[q, v, a]`` and the states the channel kinds add.
+        ole_idx: the joint of each OLE channel; ole_rows, accel_rows: their rows.
+        sm: the accelerometers' specific-force model (None without accelerometers).
+        i_sta, i_root: the modules' soft-tissue rotations and the root's acceleration in x.
+    """
+
+    def __init__(
+        self, arm: ArmModel, cfg: EkfConfig, dt: float, layout: ChannelLayout = DEFAULT_LAYOUT
+    ) -> None:
         nq = arm.nq
         self.nq = nq
-        self.nx = 3 * nq + 12
-        self.i_sta = slice(3 * nq, 3 * nq + 9)
-        self.i_root = slice(3 * nq + 9, 3 * nq + 12)
-        self.sm = SensorModel(arm)
-        self.ole_idx = np.array([arm.joint_index(j) for j in OLE_JOINTS])
+        self.layout = layout
+        self.models = measurement_models(
+            arm, layout, {"ole": np.asarray(cfg.ole_sd_rad, float), "accel": cfg.accel_sd}
+        )
+        self.n_sensor = layout.n_rows
+        self.nx = 3 * nq + sum(m.n_aux for m in self.models)
+        ole = next((m for m in self.models if isinstance(m, OleMeasurement)), None)
+        acc = next((m for m in self.models if isinstance(m, AccelMeasurement)), None)
+        if acc is None:
+            raise OlearmError("the arm EKF needs accelerometer channels")
+        self.ole_idx = ole.joint_idx if ole is not None else np.zeros(0, np.int64)
+        self.ole_rows = layout.kind_rows("ole")
+        self.accel_rows = layout.kind_rows("accel")
+        self.sm = acc.sm
+        self.i_sta, self.i_root = acc.i_sta, acc.i_root
+        n_sta = self.i_sta.stop - self.i_sta.start
         for name in ("accel_sd_joint", "jerk_psd"):
             if np.size(getattr(cfg, name)) not in (1, nq):
                 raise OlearmError(f"EkfConfig.{name} must be one value or {nq} (one per joint)")
@@ -154,62 +190,47 @@ class FilterModel:
         self.Q = np.zeros((self.nx, self.nx))
         self.F[: 3 * nq, : 3 * nq] = F_ca
         self.Q[: 3 * nq, : 3 * nq] = Q_ca
-        self.F[self.i_sta, self.i_sta] = phi * np.eye(9)
+        self.F[self.i_sta, self.i_sta] = phi * np.eye(n_sta)
         tiny = 1e-12  # a disabled block keeps a tiny variance: the smoother inverts P⁻
-        self.Q[self.i_sta, self.i_sta] = max(sta_var * (1 - phi**2), tiny) * np.eye(9)
+        self.Q[self.i_sta, self.i_sta] = max(sta_var * (1 - phi**2), tiny) * np.eye(n_sta)
         self.sta_var = sta_var
         root_var = cfg.root_accel_sd**2
         phi_r = np.exp(-dt / cfg.root_accel_tau_s) if cfg.root_accel_sd > 0 else 0.0
         self.F[self.i_root, self.i_root] = phi_r * np.eye(3)
         self.Q[self.i_root, self.i_root] = max(root_var * (1 - phi_r**2), tiny) * np.eye(3)
-        m = 12 + nq
+        m = self.n_sensor + nq
         self.H0 = np.zeros((m, self.nx))
-        self.H0[np.arange(3), self.ole_idx] = 1.0
-        self.H0[12 + np.arange(nq), np.arange(nq)] = 1.0
+        for model in self.models:
+            model.set_constant_jacobian(self.H0[model.rows])
+        self.H0[self.n_sensor + np.arange(nq), np.arange(nq)] = 1.0
         half = (arm.upper - arm.lower) / 2
         self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
         self.prior_sd = cfg.prior_sd_frac * half
         self.prior_every = int(cfg.prior_every)
         prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / (dt * cfg.prior_every))
-        self.R = np.concatenate(
-            [
-                np.broadcast_to(np.asarray(cfg.ole_sd_rad, float) ** 2, (3,)),
-                np.full(9, cfg.accel_sd**2),
-                prior_var,
-            ]
-        )
-        self.block_thr = np.array(
-            [chi2.ppf(1 - cfg.gate_prob, 1)] * 3 + [chi2.ppf(1 - cfg.gate_prob, 3)] * 3
-        )
+        self.R = np.concatenate([*(model.noise_var for model in self.models), prior_var])
+        self.block_thr = np.array([chi2.ppf(1 - cfg.gate_prob, c.size) for c in layout.channels])
         self.P0_diag = np.concatenate(
             [
                 np.full(nq, cfg.init_sd_q**2),
                 np.full(nq, cfg.init_sd_v**2),
                 np.full(nq, cfg.init_sd_a**2),
-                np.full(9, max(sta_var, 1e-12)),
+                np.full(n_sta, max(sta_var, 1e-12)),
                 np.full(3, max(root_var, 1e-12)),
             ]
         )
 
     def measure(self, x: np.ndarray, hx: np.ndarray, H: np.ndarray) -> None:
-        """Fill hx (m,) and the accelerometer rows of H (m, nx) at state x (analytic)."""
+        """Fill hx (m,) and the state-dependent rows of H (m, nx) at state x (analytic)."""
         nq = self.nq
-        q = x[:nq]
-        hx[:3] = q[self.ole_idx]
-        hx[12:] = q
-        self.sm.measure_into(
-            q, x[nq : 2 * nq], x[2 * nq : 3 * nq], x[self.i_sta], x[self.i_root],
-            hx[3:12], H[3:12],
-        )  # fmt: skip
+        for model in self.models:
+            model.fill(x, nq, hx[model.rows], H[model.rows])
+        hx[self.n_sensor :] = x[:nq]
 
     def h(self, x: np.ndarray) -> np.ndarray:
         """The stacked measurement at x (one kinematics pass, no Jacobian)."""
         nq = self.nq
-        q, v, a = x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq]
-        f = self.sm.specific_force(q, v, a, x[self.i_root])
-        d = x[self.i_sta].reshape(3, 3)
-        acc = f - np.cross(d, f)
-        return np.concatenate([q[self.ole_idx], acc.ravel(), q])
+        return np.concatenate([*(m.predict(x, nq) for m in self.models), x[:nq]])
 
     def jacobian_fd(self, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
         """dh/dx by central differences (2 nx kinematics passes)."""
@@ -222,33 +243,44 @@ class FilterModel:
 
 
 class Layout:
-    """Row selection for one pattern of available measurements (cached per pattern).
+    """Row selection for one pattern of usable channels (cached per pattern).
 
     Attributes:
         idx: rows of the stacked z in use.
         rows: the same as a slice when they are the leading rows (a view, no copy), else idx.
         n_meas: how many of them are sensor rows (they come first).
         with_prior: whether the prior rows are included.
-        scalar_blocks, triple_blocks: block numbers present (0-2 OLE, 3-5 modules).
+        scalar_blocks, triple_blocks: the usable channels of one and of three rows.
         scalar_rows, triple_rows: their rows within idx.
-        block_ids: present block numbers, scalar blocks first.
-        s_thr, t_thr: gate thresholds of the present blocks.
+        block_ids: usable channels, scalar ones first (the gate numbers blocks this way).
+        s_thr, t_thr: gate thresholds of the usable channels.
     """
 
-    def __init__(self, mask: np.ndarray, nq: int, with_prior: bool, block_thr: np.ndarray) -> None:
-        avail = np.concatenate([mask[:3], np.repeat(mask[3:], 3), np.full(nq, with_prior)])
+    def __init__(
+        self,
+        mask: np.ndarray,
+        channels: ChannelLayout,
+        nq: int,
+        with_prior: bool,
+        block_thr: np.ndarray,
+    ) -> None:
+        mask = np.asarray(mask, bool)
+        avail = np.concatenate([channels.expand(mask), np.full(nq, with_prior)])
         self.with_prior = with_prior
         self.idx = np.flatnonzero(avail)
         prefix = bool(np.array_equal(self.idx, np.arange(self.idx.size)))
         self.rows: np.ndarray | slice = slice(0, self.idx.size) if prefix else self.idx
-        self.n_meas = int(np.count_nonzero(avail[:12]))
+        self.n_meas = int(np.count_nonzero(avail[: channels.n_rows]))
         remap = np.full(avail.size, -1)
         remap[self.idx] = np.arange(self.idx.size)
-        self.scalar_blocks = np.flatnonzero(mask[:3])
-        self.scalar_rows = remap[self.scalar_blocks]
-        self.triple_blocks = 3 + np.flatnonzero(mask[3:])
+        sizes = channels.sizes
+        if np.any((sizes != 1) & (sizes != 3)):
+            raise OlearmError("the innovation gate handles channels of 1 or 3 rows")
+        self.scalar_blocks = np.flatnonzero(mask & (sizes == 1))
+        self.scalar_rows = remap[channels.offsets[self.scalar_blocks]]
+        self.triple_blocks = np.flatnonzero(mask & (sizes == 3))
         self.triple_rows = np.array(
-            [remap[3 + 3 * (b - 3) + np.arange(3)] for b in self.triple_blocks], dtype=np.int64
+            [remap[channels.offsets[b] + np.arange(3)] for b in self.triple_blocks], dtype=np.int64
         ).reshape(-1, 3)
         self.block_ids = np.concatenate([self.scalar_blocks, self.triple_blocks])
         self.s_thr = block_thr[self.scalar_blocks]

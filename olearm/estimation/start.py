@@ -11,15 +11,13 @@ from olearm.estimation.filter_model import FilterModel
 __all__ = ["initial_fit"]
 
 
-def initial_fit(
-    fm: FilterModel, z_ole: np.ndarray, f: np.ndarray, arm: ArmModel
-) -> tuple[np.ndarray, np.ndarray]:
+def initial_fit(fm: FilterModel, z: np.ndarray, arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
     """Static Gauss-Newton fit of q to the first sample (v = a = 0), and its covariance.
 
     Args:
         fm: the filter model (its noise, prior and sensor model are used).
-        z_ole: OLE angles [rad] (3,), NaN where absent.
-        f: specific forces [m/s²] (3, 3), NaN where absent.
+        z: the stacked sensor readings (n_rows,): OLE angles [rad] and specific forces
+            [m/s²], NaN where absent or not to be used.
         arm: the arm model.
 
     Returns:
@@ -32,12 +30,14 @@ def initial_fit(
     unless the first fit is already as good as the noise allows; the lower cost wins.
     """
     nq = arm.nq
+    z_ole = z[fm.ole_rows]
+    f = z[fm.accel_rows].reshape(-1, 3)
     ole_ok = np.isfinite(z_ole)
     acc_ok = np.repeat(np.all(np.isfinite(f), axis=1), 3)
     fz = f.ravel()
     eye = np.eye(nq)
-    w_acc = 1.0 / np.sqrt(fm.R[3:12][acc_ok])
-    w_ole = 1.0 / np.sqrt(fm.R[:3][ole_ok])
+    w_acc = 1.0 / np.sqrt(fm.R[fm.accel_rows][acc_ok])
+    w_ole = 1.0 / np.sqrt(fm.R[fm.ole_rows][ole_ok])
     w_pri = 1.0 / fm.prior_sd
     zeros = np.zeros(nq)
     best: tuple[float, np.ndarray, np.ndarray] | None = None

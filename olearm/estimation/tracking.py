@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from olearm.arm.model import ArmModel
+from olearm.arm.spec import SEGMENT_OF_SENSOR
 from olearm.calibration.model import Measurements
 from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError, UnknownNameError
@@ -17,6 +18,7 @@ from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.methods import METHODS
 from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
 from olearm.recording.model import Recording
+from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
 __all__ = ["MAX_DUPLICATE_FRACTION", "prepare", "track", "track_measurements"]
 
@@ -28,20 +30,14 @@ the later reply of a pair is kept and ``Estimate.counts["colliding_replies"]`` s
 were not."""
 
 
-def _counts(run: FilterRun) -> dict[str, int]:
-    names = [
-        "ole_shoulder",
-        "ole_elbow",
-        "ole_wrist",
-        "accel_upper_arm",
-        "accel_forearm",
-        "accel_hand",
-    ]
-    c = {f"gated_{n}": int(v) for n, v in zip(names, run.rejected.sum(axis=0), strict=True)}
-    for n, v in zip(("upper_arm", "forearm", "hand"), run.saturated_skipped, strict=True):
-        c[f"saturated_{n}"] = int(v)
-    for n, v in zip(names[:3], run.implausible_ole, strict=True):
-        c[f"implausible_{n}"] = int(v)
+def _counts(run: FilterRun, layout: ChannelLayout = DEFAULT_LAYOUT) -> dict[str, int]:
+    """gated_<channel>, saturated_<segment>, implausible_<OLE channel> and steps."""
+    rejected = run.rejected.sum(axis=0)
+    c = {f"gated_{ch.name}": int(v) for ch, v in zip(layout.channels, rejected, strict=True)}
+    for ch, v in zip(layout.of_kind("accel"), run.saturated_skipped, strict=True):
+        c[f"saturated_{SEGMENT_OF_SENSOR[ch.target]}"] = int(v)
+    for ch, v in zip(layout.of_kind("ole"), run.implausible_ole, strict=True):
+        c[f"implausible_{ch.name}"] = int(v)
     c["steps"] = int(run.t.size)
     return c
 
@@ -90,7 +86,8 @@ def track_measurements(
         dof=run.dof,
         innovation=run.innovation,
         rejected=run.rejected,
-        counts=_counts(run),
+        counts=_counts(run, run.layout),
+        layout=run.layout,
     )
 
 

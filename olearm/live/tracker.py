@@ -17,19 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from olearm.arm.model import ArmModel
-from olearm.arm.spec import OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
 from olearm.estimation.ekf import EkfTracker
 from olearm.estimation.filter_model import EkfConfig
 from olearm.estimation.smoother import FixedLagWindow
-from olearm.recording.model import LOCATIONS, DeviceConstants
+from olearm.recording.model import LOCATIONS, NODES, AlignedSamples, DeviceConstants
 
 __all__ = ["LiveEstimate", "LiveTracker"]
-
-_NO_OLE = np.full(3, np.nan)
-_NO_F9 = np.full(9, np.nan)
-_NO_MASK = np.zeros(6, bool)
 
 
 @dataclass(frozen=True)
@@ -93,6 +88,8 @@ class LiveTracker:
         self.dt = 1.0 / rate_hz
         self.tracker = EkfTracker(self.arm, config, self.dt)
         self.tracker.warm_up()
+        self._no_z = np.full(self.tracker.layout.n_rows, np.nan)
+        self._no_mask = np.zeros(len(self.tracker.layout), bool)
         self.lag_steps = round(lag_s * rate_hz)
         self._window: FixedLagWindow[tuple[int, int, float]] | None = None
         if self.lag_steps:
@@ -191,39 +188,29 @@ class LiveTracker:
 
     def _finish(self, k: int) -> list[LiveEstimate]:
         replies = self._pending.pop(k)
-        ole = np.full(3, np.nan)
-        f = np.full((3, 3), np.nan)
-        mask = np.zeros(6, bool)
-        spec = self.device.accel
-        for node, (_t, enc, xyz) in replies.items():
-            j = node - 1
-            ole[j] = float(self.cal.ole[OLE_JOINTS[j]].counts_to_angle(enc, warn=False))
-            counts = np.asarray(xyz, float)
-            f[j] = self.cal.accel[SENSOR_FRAMES[j]].counts_to_model_frame(counts, spec.counts_per_g)
-            mask[3 + j] = not bool(np.any(spec.saturated(np.asarray(xyz))))
+        z, mask = self._calibrated(replies)
         tr, win = self.tracker, self._window
-        mask[:3] = tr.plausible_ole(ole)
         shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
         restart = False
         if not tr.started:
-            tr.start(ole, f, mask)
+            tr.start(z, mask)
         else:
             for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline,
                 tr.predict()  # an update without sensor rows (the neutral prior when due)
                 x_prior, P_prior = tr.x.copy(), tr.P
-                tr.update(_NO_OLE, _NO_F9, _NO_MASK)
+                tr.update(self._no_z, self._no_mask)
                 self._silent += 1
                 if win is not None:
                     shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
             restart = bool(mask.any()) and self._silent >= tr.restart_steps
             if restart:  # as offline: after a long silence, start afresh from this sample
-                tr.start(ole, f, mask)
+                tr.start(z, mask)
                 self.restarts += 1
             else:
                 tr.predict()
         self._silent = 0 if mask.any() else self._silent + 1
         x_prior, P_prior = (tr.x.copy(), tr.P) if win is not None else (tr.x, tr.P)
-        res = tr.update(ole, f.ravel(), mask)
+        res = tr.update(z, mask)
         tag = (k, len(replies), max(v[0] for v in replies.values()))
         self._last_done = k
         self.cycles += 1
@@ -231,6 +218,24 @@ class LiveTracker:
             return [self._estimate(tag, res.x, tr.P)]
         shown += win.push(x_prior, P_prior, res.x, tr.P, tag, restart)
         return [self._estimate(*e) for e in shown]
+
+    def _calibrated(
+        self, replies: dict[int, tuple[float, int, tuple[int, int, int]]]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One cycle's replies calibrated as offline (the same ``SubjectCalibration.apply``):
+        the stacked readings and the usable channels (replied, finite, not saturated,
+        plausible)."""
+        present = np.zeros((1, len(NODES)), bool)
+        enc = np.full((1, len(NODES)), np.nan)
+        acc = np.full((1, len(NODES), 3), np.nan)
+        for col, node in enumerate(NODES):
+            if node in replies:
+                _, counts, xyz = replies[node]
+                present[0, col], enc[0, col], acc[0, col] = True, counts, xyz
+        al = AlignedSamples(np.zeros(1), present, enc, acc)
+        meas = self.cal.apply(al, self.device, warn=False)
+        z, usable = meas.stacked(self.tracker.layout)
+        return z[0], usable[0] & self.tracker.plausible(z[0])
 
     def feed_rows(
         self, rows: Iterable[tuple[float, str, int, int, int, int, int]]

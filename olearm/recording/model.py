@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from olearm.arm.spec import MODULES
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
 from olearm.sensors.accel import AccelSpec
 from olearm.sensors.ole import DEFAULT_OLE_MM_PER_COUNT
@@ -27,8 +28,10 @@ __all__ = [
     "RecordingMeta",
 ]
 
-NODES: dict[int, str] = {1: "shoulder", 2: "elbow", 3: "wrist"}
+NODES: dict[int, str] = {m.node: m.location for m in MODULES}
+"""Node ID -> location name (the modules of :data:`olearm.arm.spec.MODULES`)."""
 LOCATIONS: dict[str, int] = {v: k for k, v in NODES.items()}
+"""Location name -> node ID."""
 _FORMAT = "olearm-recording"
 _VERSION = 1
 

@@ -19,16 +19,42 @@ if TYPE_CHECKING:
         AccelSpec,
         pitch_roll,
     )
+    from olearm.sensors.channels import (
+        CHANNEL_KINDS,
+        CHANNELS,
+        DEFAULT_LAYOUT,
+        Channel,
+        ChannelLayout,
+    )
+    from olearm.sensors.measurement import (
+        AccelMeasurement,
+        ChannelModel,
+        OleMeasurement,
+        measurement_models,
+    )
     from olearm.sensors.ole import DEFAULT_OLE_MM_PER_COUNT, OleSensor, ScaleFactorTable
+    from olearm.sensors.specific_force import SensorModel
+    from olearm.sensors.specific_force_kernel import accel_measurement_kernel
 
 __all__ = [
+    "CHANNELS",
+    "CHANNEL_KINDS",
+    "DEFAULT_LAYOUT",
     "DEFAULT_OLE_MM_PER_COUNT",
     "MAX_GAIN_CONDITION",
     "STANDARD_GRAVITY",
     "AccelErrors",
+    "AccelMeasurement",
     "AccelSpec",
+    "Channel",
+    "ChannelLayout",
+    "ChannelModel",
+    "OleMeasurement",
     "OleSensor",
     "ScaleFactorTable",
+    "SensorModel",
+    "accel_measurement_kernel",
+    "measurement_models",
     "pitch_roll",
 ]
 
@@ -36,12 +62,23 @@ __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "AccelErrors": ".accel",
+        "AccelMeasurement": ".measurement",
         "AccelSpec": ".accel",
+        "CHANNELS": ".channels",
+        "CHANNEL_KINDS": ".channels",
+        "Channel": ".channels",
+        "ChannelLayout": ".channels",
+        "ChannelModel": ".measurement",
+        "DEFAULT_LAYOUT": ".channels",
         "DEFAULT_OLE_MM_PER_COUNT": ".ole",
         "MAX_GAIN_CONDITION": ".accel",
+        "OleMeasurement": ".measurement",
         "OleSensor": ".ole",
         "STANDARD_GRAVITY": ".accel",
         "ScaleFactorTable": ".ole",
+        "SensorModel": ".specific_force",
+        "accel_measurement_kernel": ".specific_force_kernel",
+        "measurement_models": ".measurement",
         "pitch_roll": ".accel",
     },
 )

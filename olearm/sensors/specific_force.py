@@ -1,4 +1,4 @@
-"""Measurement model of the tracker on the arm model, with analytic Jacobians.
+"""The accelerometers' measurement model on the arm model, with analytic Jacobians.
 
 State x = [q, v, a] (joint angles [rad], rates [rad/s], accelerations [rad/s²]), and
 optionally the root's (thorax's) linear acceleration a_root [m/s², world frame].
@@ -22,7 +22,7 @@ import pinocchio as pin
 from olearm.arm.model import GRAVITY_WORLD, ArmModel
 from olearm.arm.rotations import hat
 from olearm.arm.spec import SENSOR_FRAMES
-from olearm.estimation.kernels import accel_measurement_kernel
+from olearm.sensors.specific_force_kernel import accel_measurement_kernel
 
 __all__ = ["SensorModel"]
 

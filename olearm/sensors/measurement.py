@@ -1,0 +1,176 @@
+"""Each channel kind's measurement function h(x) and its Jacobian H(x), on the arm model.
+
+The estimator's state starts ``[q, v, a]`` (joint angles [rad], rates [rad/s],
+accelerations [rad/s²], nq each), then the states the channel kinds add (:attr:`n_aux`).
+Each model fills its channels' rows of the stacked h and H in place:
+
+* :class:`OleMeasurement`: an OLE reads its joint's angle, ``h = q_j`` (a constant H).
+* :class:`AccelMeasurement`: a module reads the specific force in its frame, turned by its
+  soft-tissue rotation δ_k: ``h_k = exp(-[δ_k]) f_k ~ f_k - δ_k x f_k`` with
+  ``f_k = a_k + ω x v - Rᵀ(g - a_root)`` (:class:`~olearm.sensors.specific_force.SensorModel`).
+  It adds 3 states per module (δ_k [rad]) and 3 shared ones (the root's linear acceleration
+  a_root [m/s², world]), right after ``[q, v, a]``, in that order.
+
+:func:`measurement_models` builds the models of a :class:`~olearm.sensors.channels.ChannelLayout`
+with the noise SDs the estimator chose; a new channel kind is a new class here plus its
+entry in :data:`~olearm.sensors.channels.CHANNEL_KINDS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from olearm.arm.model import ArmModel
+from olearm.errors import OlearmError
+from olearm.sensors.channels import Channel, ChannelLayout
+from olearm.sensors.specific_force import SensorModel
+
+__all__ = ["AccelMeasurement", "ChannelModel", "OleMeasurement", "measurement_models"]
+
+
+class ChannelModel:
+    """What every channel kind's model has.
+
+    Attributes:
+        kind: the channel kind.
+        channels: its channels, in row order.
+        rows: its rows in the stacked measurement.
+        noise_var: white-noise variance of each of its rows (in the row's unit²).
+        n_aux: states it adds after ``[q, v, a]`` (and after the kinds before it).
+        aux: where those states sit in x (set by :func:`measurement_models`).
+    """
+
+    kind = ""
+
+    def __init__(self, channels: tuple[Channel, ...], rows: slice, noise_sd: np.ndarray) -> None:
+        self.channels = channels
+        self.rows = rows
+        n = rows.stop - rows.start
+        sd = (
+            np.broadcast_to(np.asarray(noise_sd, float), (n,))
+            if np.size(noise_sd) in (1, n)
+            else None
+        )
+        if sd is None:
+            raise OlearmError(
+                f"{self.kind} noise SD must be one value or {n}, got {np.size(noise_sd)}"
+            )
+        self.noise_var = np.array(sd) ** 2
+        self.n_aux = 0
+        self.aux = slice(0, 0)
+
+    def set_constant_jacobian(self, H_rows: np.ndarray) -> None:
+        """Write the parts of its rows of H that never change (once, at construction)."""
+
+    def fill(self, x: np.ndarray, nq: int, h_rows: np.ndarray, H_rows: np.ndarray) -> None:
+        """Fill its rows of h and the state-dependent parts of H at state x."""
+        raise NotImplementedError
+
+    def predict(self, x: np.ndarray, nq: int) -> np.ndarray:
+        """h(x) of its rows alone (no Jacobian)."""
+        raise NotImplementedError
+
+
+class OleMeasurement(ChannelModel):
+    """OLE channels: each reads its joint's angle [rad]."""
+
+    kind = "ole"
+
+    def __init__(
+        self, arm: ArmModel, channels: tuple[Channel, ...], rows: slice, noise_sd: np.ndarray
+    ) -> None:
+        super().__init__(channels, rows, noise_sd)
+        self.joint_idx = np.array([arm.joint_index(c.target) for c in channels], np.int64)
+
+    def set_constant_jacobian(self, H_rows: np.ndarray) -> None:
+        H_rows[np.arange(self.joint_idx.size), self.joint_idx] = 1.0
+
+    def fill(self, x: np.ndarray, nq: int, h_rows: np.ndarray, H_rows: np.ndarray) -> None:
+        h_rows[:] = x[self.joint_idx]
+
+    def predict(self, x: np.ndarray, nq: int) -> np.ndarray:
+        return np.asarray(x[self.joint_idx])
+
+
+class AccelMeasurement(ChannelModel):
+    """Accelerometer channels: the specific force in each module frame [m/s²], with the
+    modules' soft-tissue rotations and the root's acceleration as added states."""
+
+    kind = "accel"
+
+    def __init__(
+        self, arm: ArmModel, channels: tuple[Channel, ...], rows: slice, noise_sd: np.ndarray
+    ) -> None:
+        super().__init__(channels, rows, noise_sd)
+        self.sm = SensorModel(arm, tuple(c.target for c in channels))
+        self.n_aux = 3 * len(channels) + 3
+
+    @property
+    def i_sta(self) -> slice:
+        """The soft-tissue rotations δ in x."""
+        return slice(self.aux.start, self.aux.start + 3 * len(self.channels))
+
+    @property
+    def i_root(self) -> slice:
+        """The root's linear acceleration in x."""
+        return slice(self.aux.stop - 3, self.aux.stop)
+
+    def fill(self, x: np.ndarray, nq: int, h_rows: np.ndarray, H_rows: np.ndarray) -> None:
+        self.sm.measure_into(
+            x[:nq],
+            x[nq : 2 * nq],
+            x[2 * nq : 3 * nq],
+            x[self.i_sta],
+            x[self.i_root],
+            h_rows,
+            H_rows,
+        )
+
+    def predict(self, x: np.ndarray, nq: int) -> np.ndarray:
+        f = self.sm.specific_force(x[:nq], x[nq : 2 * nq], x[2 * nq : 3 * nq], x[self.i_root])
+        d = x[self.i_sta].reshape(-1, 3)
+        return np.asarray((f - np.cross(d, f)).ravel())
+
+
+_KINDS: dict[str, type[OleMeasurement] | type[AccelMeasurement]] = {
+    "ole": OleMeasurement,
+    "accel": AccelMeasurement,
+}
+
+
+def measurement_models(
+    arm: ArmModel,
+    layout: ChannelLayout,
+    noise_sd: Mapping[str, float | np.ndarray | tuple[float, ...]],
+) -> list[ChannelModel]:
+    """The measurement model of each channel kind of a layout, their added states placed.
+
+    Args:
+        arm: the arm model.
+        layout: the channels.
+        noise_sd: kind -> white-noise SD of its rows (one value, or one per row).
+
+    Returns:
+        One model per kind, in row order; their :attr:`~ChannelModel.aux` slices follow
+        ``[q, v, a]`` in the same order.
+
+    Raises:
+        OlearmError: a kind without a noise SD, or an accelerometer model after another kind
+            that adds states (its Jacobian kernel needs its states right after ``[q, v, a]``).
+    """
+    models: list[ChannelModel] = []
+    start = 3 * arm.nq
+    for kind in layout.kinds:
+        if kind not in noise_sd:
+            raise OlearmError(f"no noise SD for the {kind!r} channels")
+        model = _KINDS[kind](
+            arm, layout.of_kind(kind), layout.kind_rows(kind), np.asarray(noise_sd[kind])
+        )
+        if isinstance(model, AccelMeasurement) and start != 3 * arm.nq:
+            raise OlearmError("the accelerometer states must follow [q, v, a]")
+        model.aux = slice(start, start + model.n_aux)
+        start += model.n_aux
+        models.append(model)
+    return models
