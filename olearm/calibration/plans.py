@@ -1,18 +1,19 @@
 """The pose library and the session plans of a calibration session.
 
-Every pose is a full joint vector of the model (degrees, :data:`~olearm.arm.spec.JOINT_NAMES`
-order) with a description of how the subject takes it; the plans are pose sequences with hold
-and move durations. :mod:`olearm.calibration.session` re-exports all of it.
+Every pose is given by joint name (the joints it does not name are at 0, the zero pose's
+angle) with a description of how the subject takes it, so a joint added to the arm spec
+joins every pose at its zero; the plans are pose sequences with hold and move durations.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
-from olearm.arm.spec import JOINT_NAMES
+from olearm.arm.spec import joint_vector
 
 __all__ = [
     "DEFAULT_SESSION",
@@ -34,22 +35,31 @@ class Pose:
 
     Attributes:
         name: pose name used in the poses CSV.
-        q_deg: nominal joint vector [deg], JOINT_NAMES order.
+        angles_deg: nominal angles [deg] by joint name; joints not named are at 0.
         description: how the subject takes the pose.
         ole_joint: the OLE joint this pose is a gesture of (None for static postures).
         on_body: False for the table holds, in which the modules lie off the body in
-            orientations nobody measures (q_deg is then meaningless).
+            orientations nobody measures (the angles are then meaningless).
         read_joint: the joint the examiner reads with a goniometer in this pose: the OLE
             joint of an OLE gesture, the gesture's joint of a goniometer gesture
             (:data:`GONIOMETER_GESTURE_ANGLES_DEG`), None otherwise.
     """
 
     name: str
-    q_deg: tuple[float, ...]
+    angles_deg: Mapping[str, float]
     description: str
     ole_joint: str | None = None
     on_body: bool = True
     read_joint: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "angles_deg", MappingProxyType(dict(self.angles_deg)))
+        joint_vector(self.angles_deg)  # refuses unknown joints and non-numbers
+
+    @property
+    def q_deg(self) -> tuple[float, ...]:
+        """Nominal joint vector [deg] in :data:`~olearm.arm.spec.JOINT_NAMES` order."""
+        return tuple(float(v) for v in joint_vector(self.angles_deg))
 
     @property
     def q(self) -> np.ndarray:
@@ -72,25 +82,30 @@ GONIOMETER_GESTURE_ANGLES_DEG: dict[str, tuple[float, ...]] = {
 upper arm at the side; the deviation gestures with the thumb up, so that the hand's
 deviation axis is horizontal and gravity sees a rotation about it."""
 
-_GESTURE_BASE = {
-    "shoulder_plane": ((0, 90, 0, 0, 0, 0, 0), "arm raised to horizontal, swung to plane {a}°"),
-    "elbow_flexion": ((0, 0, 0, 0, 0, 0, 0), "upper arm hanging, elbow flexed to {a}°"),
-    "wrist_flexion": ((0, 0, 0, 90, 80, 0, 0), "elbow 90°, palm down, wrist flexed to {a}°"),
-    "forearm_pronation": ((0, 0, 0, 90, 0, 0, 0), "elbow 90°, forearm pronated to {a}°"),
-    "wrist_deviation": ((0, 0, 0, 90, 0, 0, 0), "elbow 90°, thumb up, wrist deviated to {a}°"),
+_PLANE, _ELEV, _ROT = "shoulder_plane", "shoulder_elevation", "shoulder_rotation"
+_ELBOW, _PRON, _WFLEX = "elbow_flexion", "forearm_pronation", "wrist_flexion"
+_GESTURE_BASE: dict[str, tuple[dict[str, float], str]] = {
+    _PLANE: ({_ELEV: 90}, "arm raised to horizontal, swung to plane {a}°"),
+    _ELBOW: ({}, "upper arm hanging, elbow flexed to {a}°"),
+    _WFLEX: ({_ELBOW: 90, _PRON: 80}, "elbow 90°, palm down, wrist flexed to {a}°"),
+    _PRON: ({_ELBOW: 90}, "elbow 90°, forearm pronated to {a}°"),
+    "wrist_deviation": ({_ELBOW: 90}, "elbow 90°, thumb up, wrist deviated to {a}°"),
 }
-_STATIC = {
-    "arm_hanging": ((0, 0, 0, 0, 0, 0, 0), "arm relaxed at the side, thumb forward (zero pose)"),
-    "arm_forward": ((90, 90, 0, 0, 0, 0, 0), "arm raised forward to horizontal, thumb up"),
-    "arm_abducted": ((0, 90, 0, 0, 0, 0, 0), "arm raised sideways to horizontal"),
-    "arm_overhead": ((90, 160, 0, 0, 0, 0, 0), "arm raised forward, near vertical"),
-    "arm_forward_rotated": ((90, 90, 60, 0, 0, 0, 0), "arm forward, rolled inward 60°"),
-    "arm_backward": ((90, -25, 0, 0, 0, 0, 0), "arm swung back 25° (extension), elbow straight"),
-    "arm_abducted_elbow_up": ((0, 90, -80, 90, 0, 0, 0), "arm sideways, elbow 90°, hand up"),
-    "elbow_90": ((0, 0, 0, 90, 0, 0, 0), "upper arm at the side, elbow 90°, thumb up"),
-    "palm_down": ((0, 0, 0, 90, 80, 0, 0), "elbow 90°, forearm pronated, palm down"),
-    "palm_up": ((0, 0, 0, 90, -80, 0, 0), "elbow 90°, forearm supinated, palm up"),
-    "wrist_flexed": ((0, 0, 0, 90, -80, 60, 0), "elbow 90°, palm up, wrist flexed 60°"),
+_STATIC: dict[str, tuple[dict[str, float], str]] = {
+    "arm_hanging": ({}, "arm relaxed at the side, thumb forward (zero pose)"),
+    "arm_forward": ({_PLANE: 90, _ELEV: 90}, "arm raised forward to horizontal, thumb up"),
+    "arm_abducted": ({_ELEV: 90}, "arm raised sideways to horizontal"),
+    "arm_overhead": ({_PLANE: 90, _ELEV: 160}, "arm raised forward, near vertical"),
+    "arm_forward_rotated": ({_PLANE: 90, _ELEV: 90, _ROT: 60}, "arm forward, rolled inward 60°"),
+    "arm_backward": ({_PLANE: 90, _ELEV: -25}, "arm swung back 25° (extension), elbow straight"),
+    "arm_abducted_elbow_up": (
+        {_ELEV: 90, _ROT: -80, _ELBOW: 90},
+        "arm sideways, elbow 90°, hand up",
+    ),
+    "elbow_90": ({_ELBOW: 90}, "upper arm at the side, elbow 90°, thumb up"),
+    "palm_down": ({_ELBOW: 90, _PRON: 80}, "elbow 90°, forearm pronated, palm down"),
+    "palm_up": ({_ELBOW: 90, _PRON: -80}, "elbow 90°, forearm supinated, palm up"),
+    "wrist_flexed": ({_ELBOW: 90, _PRON: -80, _WFLEX: 60}, "elbow 90°, palm up, wrist flexed 60°"),
 }
 
 
@@ -100,21 +115,20 @@ def _gesture_name(joint: str, angle: float) -> str:
 
 def _library() -> dict[str, Pose]:
     out: dict[str, Pose] = {}
-    for name, (q, text) in _STATIC.items():
-        out[name] = Pose(name, tuple(float(v) for v in q), text)
+    for name, (angles, text) in _STATIC.items():
+        out[name] = Pose(name, angles, text)
     gestures = [(j, a, True) for j, a in GESTURE_ANGLES_DEG.items()]
     gestures += [(j, a, False) for j, a in GONIOMETER_GESTURE_ANGLES_DEG.items()]
     for joint, angles, ole in gestures:
         base, text = _GESTURE_BASE[joint]
         for a in angles:
-            vec = [float(v) for v in base]
-            vec[JOINT_NAMES.index(joint)] = a
             name = _gesture_name(joint, a)
             desc = text.format(a=f"{a:g}")
-            out[name] = Pose(name, tuple(vec), desc, joint if ole else None, read_joint=joint)
+            pose = {**base, joint: a}
+            out[name] = Pose(name, pose, desc, joint if ole else None, read_joint=joint)
     out[TABLE_POSE] = Pose(
         TABLE_POSE,
-        (0.0,) * len(JOINT_NAMES),
+        {},
         "before strapping on: the three modules lie still on a table, each in a new "
         "orientation every hold (any orientation; over the holds each axis points up and down)",
         on_body=False,

@@ -35,9 +35,9 @@ class MocapTrial:
         name: trial name, e.g. 'ADL001DR1'.
         rate_hz: sampling rate (Hz).
         t: ``(n,)`` time (s) from the trial's first frame.
-        q: ``(n, 7)`` fitted joint angles (rad), :data:`JOINT_NAMES` order.
-        qd: ``(n, 7)`` joint rates (rad/s) of the low-passed ``q``.
-        qdd: ``(n, 7)`` joint accelerations (rad/s^2) of the low-passed ``q``.
+        q: ``(n, nq)`` fitted joint angles (rad), :data:`~olearm.arm.spec.JOINT_NAMES` order.
+        qd: ``(n, nq)`` joint rates (rad/s) of the low-passed ``q``.
+        qdd: ``(n, nq)`` joint accelerations (rad/s^2) of the low-passed ``q``.
         R_thorax_segment: 'upper_arm', 'forearm', 'hand' -> ``(n, 3, 3)`` measured
             (unfiltered) orientations.
         p_thorax_sensor: segment -> ``(n, 3)`` measured sensor-point positions (m),

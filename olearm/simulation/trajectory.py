@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from olearm.arm.spec import JOINT_NAMES
+from olearm.arm.spec import JOINT_NAMES, joint_index, joint_vector
 from olearm.errors import OlearmError, ShapeError
 
 __all__ = ["PROTOCOL_STEPS", "JointTrajectory", "min_jerk", "paper_protocol"]
@@ -104,8 +104,9 @@ PROTOCOL_STEPS: tuple[str, ...] = (
 )
 
 
-def _deg(*v: float) -> np.ndarray:
-    return np.deg2rad(np.array(v, float))
+_PLANE, _ELEV, _ROT = "shoulder_plane", "shoulder_elevation", "shoulder_rotation"
+_ELBOW, _PRON = "elbow_flexion", "forearm_pronation"
+_WFLEX, _WDEV = "wrist_flexion", "wrist_deviation"
 
 
 def paper_protocol(
@@ -134,12 +135,26 @@ def paper_protocol(
     """
     rs = np.random.default_rng([seed, subject])
     rt = np.random.default_rng([seed, subject, trial + 1])
-    # joint order: plane, elevation, rotation, elbow, pronation, wrist flexion, deviation
-    rest = _deg(30, 8, 10, 12, 10, 5, 5) + _deg(*rs.normal(0, [10, 3, 8, 4, 8, 4, 3]))
-    up = _deg(85, 160, 15, 10, 20, 0, 5) + _deg(*rs.normal(0, [8, 8, 8, 3, 8, 4, 3]))
+
+    def pose(mean_deg: dict[str, float], sd_deg: dict[str, float]) -> np.ndarray:
+        """A pose [rad] by joint name: the mean plus the subject's offsets (joints not named
+        at 0, without spread)."""
+        return np.deg2rad(joint_vector(mean_deg) + rs.normal(0, joint_vector(sd_deg)))
+
+    sd_all = {_PLANE: 10, _ELEV: 3, _ROT: 8, _ELBOW: 4, _PRON: 8, _WFLEX: 4, _WDEV: 3}
+    rest = pose(
+        {_PLANE: 30, _ELEV: 8, _ROT: 10, _ELBOW: 12, _PRON: 10, _WFLEX: 5, _WDEV: 5}, sd_all
+    )
+    up = pose(
+        {_PLANE: 85, _ELEV: 160, _ROT: 15, _ELBOW: 10, _PRON: 20, _WDEV: 5},
+        {_PLANE: 8, _ELEV: 8, _ROT: 8, _ELBOW: 3, _PRON: 8, _WFLEX: 4, _WDEV: 3},
+    )
     elbow_max = np.deg2rad(120 + rs.normal(0, 8))
     wrist_ext = np.deg2rad(-55 + rs.normal(0, 6))
-    horiz = _deg(80, 90, 5, 10, 10, 0, 5) + _deg(*rs.normal(0, [8, 5, 8, 3, 6, 3, 3]))
+    horiz = pose(
+        {_PLANE: 80, _ELEV: 90, _ROT: 5, _ELBOW: 10, _PRON: 10, _WDEV: 5},
+        {_PLANE: 8, _ELEV: 5, _ROT: 8, _ELBOW: 3, _PRON: 6, _WFLEX: 3, _WDEV: 3},
+    )
     pron_hi = np.deg2rad(70 + rs.normal(0, 6))
     pron_lo = np.deg2rad(-50 + rs.normal(0, 6))
 
@@ -147,13 +162,13 @@ def paper_protocol(
         return p + np.deg2rad(rt.normal(0, sd, p.size))
 
     elbow_up = up.copy()
-    elbow_up[3] = elbow_max
+    elbow_up[joint_index(_ELBOW)] = elbow_max
     wrist_up = up.copy()
-    wrist_up[5] = wrist_ext
+    wrist_up[joint_index(_WFLEX)] = wrist_ext
     roll_hi = horiz.copy()
-    roll_hi[4] = pron_hi
+    roll_hi[joint_index(_PRON)] = pron_hi
     roll_lo = horiz.copy()
-    roll_lo[4] = pron_lo
+    roll_lo[joint_index(_PRON)] = pron_lo
     poses = [rest, rest, up, elbow_up, up, wrist_up, up, horiz, roll_hi, roll_lo, horiz, rest, rest]
     poses = [poses[0]] + [jitter(p) for p in poses[1:-1]] + [poses[-1]]
     durations = np.array([0.4, 1.4, 0.9, 0.8, 0.7, 0.7, 1.0, 0.8, 1.0, 0.7, 1.2, 0.4])
