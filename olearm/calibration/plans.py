@@ -119,12 +119,12 @@ def _library() -> dict[str, Pose]:
         out[name] = Pose(name, angles, text)
     gestures = [(j, a, True) for j, a in GESTURE_ANGLES_DEG.items()]
     gestures += [(j, a, False) for j, a in GONIOMETER_GESTURE_ANGLES_DEG.items()]
-    for joint, angles, ole in gestures:
+    for joint, gesture_angles, ole in gestures:
         base, text = _GESTURE_BASE[joint]
-        for a in angles:
+        for a in gesture_angles:
             name = _gesture_name(joint, a)
             desc = text.format(a=f"{a:g}")
-            pose = {**base, joint: a}
+            pose: dict[str, float] = {**base, joint: a}
             out[name] = Pose(name, pose, desc, joint if ole else None, read_joint=joint)
     out[TABLE_POSE] = Pose(
         TABLE_POSE,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,7 +136,7 @@ def paper_protocol(
     rs = np.random.default_rng([seed, subject])
     rt = np.random.default_rng([seed, subject, trial + 1])
 
-    def pose(mean_deg: dict[str, float], sd_deg: dict[str, float]) -> np.ndarray:
+    def pose(mean_deg: Mapping[str, float], sd_deg: Mapping[str, float]) -> np.ndarray:
         """A pose [rad] by joint name: the mean plus the subject's offsets (joints not named
         at 0, without spread)."""
         return np.deg2rad(joint_vector(mean_deg) + rs.normal(0, joint_vector(sd_deg)))
