@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "CalibrationError",
     "FormatError",
+    "MissingDependencyError",
     "OlearmError",
     "ShapeError",
     "UnknownNameError",
@@ -76,3 +77,20 @@ class UnknownNameError(OlearmError):
 
 class CalibrationError(OlearmError):
     """A calibration file or session is unusable."""
+
+
+class MissingDependencyError(OlearmError, ImportError):
+    """An optional dependency of the feature in use is not installed.
+
+    Attributes:
+        package: the distribution to install.
+        extra: the olearm extra that brings it (``pip install "olearm[<extra>]"``).
+    """
+
+    def __init__(self, package: str, extra: str, feature: str) -> None:
+        super().__init__(
+            f"{feature} needs {package}, which is not installed: "
+            f'pip install "olearm[{extra}]" (or "olearm[dev]" for everything)'
+        )
+        self.package = package
+        self.extra = extra

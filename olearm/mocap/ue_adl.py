@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from olearm.arm.spec import SEGMENTS
-from olearm.errors import FormatError, OlearmError, UnknownNameError
+from olearm.errors import FormatError, MissingDependencyError, OlearmError, UnknownNameError
 from olearm.mocap.ik import fit_carrying_angle, fit_joint_angles, sensor_points
 from olearm.mocap.markers import (
     RigidCluster,
@@ -91,7 +91,10 @@ def read_adlinfo(path: str | Path) -> dict[str, Participant]:
     Raises:
         FormatError: missing column or non-numeric value.
     """
-    import openpyxl
+    try:
+        import openpyxl
+    except ImportError as exc:  # pragma: no cover (depends on the install)
+        raise MissingDependencyError("openpyxl", "mocap", "reading ADLinfo.xlsx") from exc
 
     try:
         rows = list(openpyxl.load_workbook(path, data_only=True).active.iter_rows(values_only=True))

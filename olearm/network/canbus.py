@@ -19,9 +19,16 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
 
-import can
+from olearm.errors import MissingDependencyError
 
 from .codec import ACCEL_MAX, ACCEL_MIN
+
+try:
+    import can
+except ImportError as exc:  # pragma: no cover (depends on the install)
+    raise MissingDependencyError(
+        "python-can", "live", "the simulated CAN bus (olearm.network.canbus)"
+    ) from exc
 
 __all__ = [
     "ACCEL_ID_BASE",

@@ -16,14 +16,19 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
-import serial
-
-from olearm.errors import OlearmError
+from olearm.errors import MissingDependencyError, OlearmError
 
 from .codec import NODE_OF_LOCATION, SEQ_MODULUS, FrameDecoder, Reply, Request, encode_frame
 from .codec import seq_newer as _newer
 from .recorder import RecordingWriter
 from .stats import ClientStats, NodeStats
+
+try:
+    import serial
+except ImportError as exc:  # pragma: no cover (depends on the install)
+    raise MissingDependencyError(
+        "pyserial", "live", "the serial link (olearm.network.client)"
+    ) from exc
 
 __all__ = ["LinkLostError", "NetworkClient", "Sample"]
 

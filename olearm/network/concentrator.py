@@ -17,14 +17,17 @@ import threading
 import time
 from collections.abc import Callable
 
-import can
-
-from olearm.errors import FormatError
+from olearm.errors import FormatError, MissingDependencyError
 
 from .canbus import REQUEST_ID_BASE, pack_request, unpack_reply_part
 from .codec import NODE_OF_LOCATION, Reply, RequestDecoder, encode_frame
 from .faults import FaultConfig, FaultLog, FaultPlan
 from .ptyport import PtyPort
+
+try:
+    import can
+except ImportError as exc:  # pragma: no cover (depends on the install)
+    raise MissingDependencyError("python-can", "live", "the simulated data concentrator") from exc
 
 __all__ = ["Concentrator"]
 

@@ -19,11 +19,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from olearm._files import atomic_write
-from olearm.errors import OlearmError, ShapeError
+from olearm.errors import MissingDependencyError, OlearmError, ShapeError
 from olearm.viz.motion import Motion, as_motion
+
+try:
+    from matplotlib.figure import Figure
+except ImportError as exc:  # pragma: no cover (depends on the install)
+    raise MissingDependencyError("matplotlib", "viz", "the figures (olearm.viz.plots)") from exc
 
 __all__ = [
     "JOINT_LABELS",

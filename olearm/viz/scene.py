@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from olearm.errors import OlearmError
+from olearm.errors import MissingDependencyError, OlearmError
 
 __all__ = [
     "CameraView",
@@ -92,8 +92,11 @@ def import_meshcat() -> Any:
     """Import meshcat, without the DeprecationWarning its server module raises on import."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "zmq.eventloop.ioloop is deprecated", DeprecationWarning)
-        import meshcat
-        import meshcat.servers.zmqserver  # where the warning comes from
+        try:
+            import meshcat
+            import meshcat.servers.zmqserver  # where the warning comes from
+        except ImportError as exc:  # pragma: no cover (depends on the install)
+            raise MissingDependencyError("meshcat", "viz", "the 3D viewer") from exc
     return meshcat
 
 
