@@ -37,6 +37,7 @@ def test_there_are_examples() -> None:
     assert {p.name for p in EXAMPLES} >= set(EXPECTED_FILES) | set(EXPECTED_OUTPUT)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script: Path, tmp_path: Path, mpl_dir: Path) -> None:
     env = dict(os.environ, MPLBACKEND="Agg", MPLCONFIGDIR=str(mpl_dir), PYTHONHASHSEED="0")

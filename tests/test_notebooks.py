@@ -24,6 +24,7 @@ def test_notebook_is_stored_without_outputs(path: Path) -> None:
     assert not stale, f"{path.name}: cells {stale} have stored outputs (clear them)"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MPLBACKEND", "Agg")  # the kernel inherits the environment

@@ -158,9 +158,8 @@ def run_live(
         if not v:
             return {}
         a = np.asarray(v) * 1e3
-        return {p: float(np.percentile(a, int(p[1:]))) for p in ("p50", "p95", "p99")} | {
-            "max": float(a.max())
-        }
+        pcts = {p: float(np.percentile(a, int(p[1:]))) for p in ("p50", "p95", "p99")}
+        return {"n": float(a.size), "min": float(a.min()), **pcts, "max": float(a.max())}
 
     return {
         "cycles": live.cycles,

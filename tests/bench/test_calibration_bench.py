@@ -47,6 +47,7 @@ def test_effective_mounting_folds_in_the_rotation_of_the_cross_axis_matrix() -> 
     assert np.rad2deg(gap) < 2.0  # the misalignment is small
 
 
+@pytest.mark.slow
 def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     res = calibration_bench.run(subject_ids=[1], workers=1)["calibration"]
     out = tmp_path / "one.json"  # the CLI picks the same subject by its id
@@ -58,7 +59,9 @@ def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     for o in res["ole"].values():
         assert 0 < o["held_out_rms_deg_pooled"] < 1.5
         assert 0 < o["between_gestures_rms_deg_worst_subject"] < 1.5
-        assert o["between_gestures_subjects_within_1deg"] in (0, 1)
+        # with one subject the count is that subject's own verdict on its own score
+        within = o["between_gestures_rms_deg_worst_subject"] <= 1.0
+        assert o["between_gestures_subjects_within_1deg"] == int(within)
     for a in res["accel"].values():
         assert 0 < a["mounting_error_deg_max"] < 3.0 and a["bias_error_mg_max"] < 10
         assert len(a["mounting_error_rms_per_sensor_axis_deg"]) == 3
@@ -72,6 +75,7 @@ def test_run_scores_one_subject_against_its_truth(tmp_path: Path) -> None:
     assert main(["bench", "--calibration", "--subjects", "1", "--first-subject", "-2"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_bench_calibration(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cal.json"
     assert main(["bench", "--calibration", "--subjects", "2", "-o", str(out)]) == 0

@@ -18,7 +18,7 @@ from olearm.simulation.calibration_session import simulate_session
 from olearm.simulation.synth import sample_subject, simulate_trajectory
 from olearm.simulation.trajectory import paper_protocol
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "calibrate_subject.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "calibrate_subject.py"
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +35,7 @@ def _args(d: Path, poses: str = "poses.csv", out: str = "subject.json") -> list[
     return [str(d / "session.csv"), "--poses", str(d / poses), "-o", str(d / out)]
 
 
+@pytest.mark.slow
 def test_calibrate_then_track_matches_the_true_calibration(
     files: tuple[Path, SubjectCalibration], capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -124,6 +125,7 @@ def test_usage_errors_and_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert "olearm calibrate" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_example_script_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ns = runpy.run_path(str(EXAMPLE), run_name="example")
     assert ns["run"](tmp_path) == 0

@@ -240,6 +240,6 @@ def test_from_urdf_file(tmp_path: object) -> None:
 def test_shipped_urdfs_are_the_generated_defaults() -> None:
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1] / "urdf"
+    root = Path(__file__).resolve().parents[2] / "urdf"
     for side in ("right", "left"):
         assert (root / f"olearm_{side}_arm.urdf").read_text() == arm_urdf_string(None, side)

@@ -21,7 +21,7 @@ from olearm.mocap.markers import (
 )
 from olearm.mocap.vicon import MarkerData, read_vicon_csv
 
-RAW = Path(__file__).parent / "data" / "ue_adl_raw"
+RAW = Path(__file__).parents[1] / "data" / "ue_adl_raw"
 EXCERPT = RAW / "ADL001DR1_excerpt.csv"
 STATIC = RAW / "ADL001_static.csv"
 

@@ -46,6 +46,7 @@ def thorough() -> tuple[SubjectCalibration, SubjectCalibration, CalibrationSessi
     return true, cal, session, report
 
 
+@pytest.mark.slow
 def test_ole_error_at_held_out_angles_is_within_1_deg(thorough) -> None:
     true, cal, _, report = thorough
     for j, sensor in cal.ole.items():
@@ -227,6 +228,7 @@ def test_segment_lengths_from_height_or_measurements() -> None:
         segment_lengths(upper_arm_m=0.3)
 
 
+@pytest.mark.slow
 def test_a_subject_with_a_carrying_angle_is_fitted_on_their_own_model() -> None:
     """The carrying angle turns the forearm before pronation: fitted on the subject's model
     the mountings stay within 1°; on a model without it the forearm's would not."""
@@ -248,6 +250,7 @@ def test_a_subject_with_a_carrying_angle_is_fitted_on_their_own_model() -> None:
     assert errs["plain"]["forearm_sensor"] > 2.0, errs
 
 
+@pytest.mark.slow
 def test_goniometer_readings_of_any_joint_tighten_the_mountings() -> None:
     """A reading of pronation and deviation in every hold pins the mountings about those
     axes, which otherwise (the quick plan without its pronation and deviation gestures) only
@@ -269,6 +272,7 @@ def test_goniometer_readings_of_any_joint_tighten_the_mountings() -> None:
         simulate_session(true, read_joints=("elbow",))
 
 
+@pytest.mark.slow
 def test_the_carrying_angle_is_fitted_from_the_session() -> None:
     base, _ = sample_subject(np.random.default_rng(2024))
     lengths = dataclasses.replace(base.lengths, carrying_angle=np.deg2rad(12.0))

@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(
     CHROMIUM is None,
     reason="headless Chromium not found (Debian package 'chromium', or set OLEARM_CHROMIUM)",
 )
-DOCS_IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
+DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
 SIZE = (800, 600)
 MIN_ARM_PIXELS = 3000  # measured 11 000-17 000 of 480 000 at 800x600 (~11 000 at 640x480)
 MIN_MOVED_PIXELS = 1000  # measured 7 000-13 000
@@ -67,6 +67,7 @@ def _tracked_trial() -> tuple:
     return sim, arm, meas, track_measurements(meas, arm, "ekf")
 
 
+@pytest.mark.slow
 def test_exported_animation_shows_the_arm_and_moves(tmp_path: Path) -> None:
     small = (640, 480)  # every animated frame is rendered in software: fewer pixels, faster
     empty = _empty_scene_shot(tmp_path, small)
@@ -93,6 +94,7 @@ def _serves(url: str) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_exported_pose_and_live_page_show_the_arm(tmp_path: Path) -> None:
     empty = _empty_scene_shot(tmp_path)
     sim, arm, meas, est = _tracked_trial()

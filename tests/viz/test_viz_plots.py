@@ -92,7 +92,8 @@ def test_trial_means_match_olearm_stats() -> None:
     blocks = _study()
     means, names = trial_means(blocks)
     assert means.shape == (3, 4, 4) and names == JOINTS
-    stats = pytest.importorskip("olearm.stats")
+    import olearm.stats as stats
+
     stacked = [stats.stack_trials([m.q for m in b], times=[m.t for m in b]) for b in blocks]
     rep = stats.repeatability(stacked)
     np.testing.assert_allclose(means, rep.trial_means, atol=1e-12)

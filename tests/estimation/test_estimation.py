@@ -350,6 +350,21 @@ def test_bad_input_to_track() -> None:
     nan = dataclasses.replace(meas, f_sensor=np.full_like(meas.f_sensor, np.nan))
     est = track_measurements(nan, ArmModel.default())  # NaN samples count as absent
     assert np.all(np.isfinite(est.q))
+    # only the OLEs are left: the joints no OLE reads are blind, their SDs grow far beyond
+    # what the accelerometers gave them, while the OLE joints stay pinned
+    full = track_measurements(meas, ArmModel.default())
+    arm = ArmModel.default()
+    blind = [
+        arm.joint_index(j) for j in ("shoulder_elevation", "forearm_pronation", "wrist_deviation")
+    ]
+    seen = [arm.joint_index(j) for j in ("shoulder_plane", "elbow_flexion", "wrist_flexion")]
+    late = slice(est.t.size // 2, None)
+    assert np.all(
+        np.median(est.q_sd[late][:, blind], axis=0)
+        > 5 * np.median(full.q_sd[late][:, blind], axis=0)
+    )
+    assert np.all(np.rad2deg(np.median(est.q_sd[late][:, blind], axis=0)) > 10.0)
+    assert np.all(np.rad2deg(np.median(est.q_sd[late][:, seen], axis=0)) < 2.0)
 
 
 def test_estimate_exports(tmp_path: object) -> None:
@@ -368,8 +383,15 @@ def test_estimate_exports(tmp_path: object) -> None:
     lines = (out / "a.mot").read_text().splitlines()
     assert lines[lines.index("endheader") + 1].split("\t")[0] == "time"
     assert f"nRows={est.t.size}" in lines
-    R = est.segment_orientations(ArmModel.default(lengths=sim.truth.calibration.lengths))
-    assert R["hand"].shape == (est.t.size, 3, 3)
+    lengths = sim.truth.calibration.lengths
+    R = est.segment_orientations(ArmModel.default(lengths=lengths))
+    # against the arm written with scipy rotations alone (olearm.mocap.ik), not Pinocchio
+    from olearm.mocap.ik import segment_rotations
+
+    ref = segment_rotations(est.q, carrying_angle=lengths.carrying_angle)
+    for seg in ("upper_arm", "forearm", "hand"):
+        assert R[seg].shape == (est.t.size, 3, 3)
+        np.testing.assert_allclose(R[seg], ref[seg], atol=1e-12)
 
 
 def test_estimate_csv_refuses_mismatched_columns(tmp_path: object) -> None:
@@ -389,6 +411,7 @@ def test_estimate_csv_refuses_mismatched_columns(tmp_path: object) -> None:
     assert est.joint_names == ("elbow_flexion",) and np.isnan(est.q_sd).all()
 
 
+@pytest.mark.slow
 def test_fixed_lag_smoother_between_filter_and_full_smoother() -> None:
     from olearm.estimation.ekf import run_ekf
     from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth

@@ -16,7 +16,7 @@ from olearm.mocap.markers import differentiate, lowpass
 from olearm.mocap.trial import MocapTrial, available_trials, load_trial, save_trial
 from olearm.mocap.ue_adl import R_LAB_THORAX, process_trial, read_adlinfo
 
-RAW = Path(__file__).parent / "data" / "ue_adl_raw"
+RAW = Path(__file__).parents[1] / "data" / "ue_adl_raw"
 SHARED = Path("/work/shared/data/ue_adl")
 TRIALS = ("ADL001AR1", "ADL001CR1", "ADL001DR1", "ADL001FR1", "ADL002DR1")
 LO, HI = np.deg2rad(JOINT_LIMITS_DEG).T
@@ -145,7 +145,7 @@ def test_ik_noise_bounds_and_gaps() -> None:
 
 def test_shipped_trials() -> None:
     assert available_trials() == TRIALS
-    folder = Path(__file__).parents[1] / "olearm" / "data" / "ue_adl"
+    folder = Path(__file__).parents[2] / "olearm" / "data" / "ue_adl"
     assert sum(p.stat().st_size for p in folder.iterdir()) < 2e6
     assert "Mia Huang" in (folder / "README.md").read_text()
     assert "MIT License" in (folder / "LICENSE").read_text()
@@ -199,6 +199,7 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_process_raw_excerpt() -> None:
     tr = process_trial(RAW / "ADL001DR1_excerpt.csv", RAW / "ADL001_static.csv")
     assert tr.name == "ADL001DR1_excerpt" and tr.q.shape == (100, 7)
@@ -209,6 +210,7 @@ def test_process_raw_excerpt() -> None:
     assert tr.ik_residual_deg.mean() < 10
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not SHARED.is_dir(), reason="needs /work/shared/data/ue_adl")
 def test_process_reproduces_shipped() -> None:
     subj = SHARED / "ADL001"
@@ -251,6 +253,7 @@ def test_scipy_convention_matches_the_pinocchio_model() -> None:
             np.testing.assert_allclose(Rc[seg], carried.frame_placement(q, seg)[:3, :3], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_carrying_angle_is_recovered_from_orientations() -> None:
     """A smooth motion made with a 9° carrying angle, 0.6° orientation noise: the fit finds it."""
     from olearm.mocap.ik import fit_carrying_angle, fit_joint_angles

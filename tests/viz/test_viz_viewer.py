@@ -253,6 +253,7 @@ def test_live_viewer_rate_limits_paces_and_stops_its_server(tracked) -> None:
         LiveViewer(arm, max_rate_hz=0)
 
 
+@pytest.mark.slow
 def test_write_demo_outputs(tmp_path: Path) -> None:
     items = []
     for k in range(2):

@@ -17,7 +17,7 @@ from olearm.stats.study import format_report, report
 from olearm.stats.study_io import UE_ADL_COLUMNS, load_estimates, load_study, load_ue_adl
 from olearm.stats.study_model import Study
 
-DATA = Path(__file__).parent / "data" / "ue_adl_small"
+DATA = Path(__file__).parents[1] / "data" / "ue_adl_small"
 UPSTREAM_HEADER = [
     "Finger Velocity",
     "Scap_X",
