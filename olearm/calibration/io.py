@@ -1,29 +1,11 @@
 """Calibration files, the format's envelope: strict JSON reading and writing.
 
-What a :class:`~olearm.calibration.subject.SubjectCalibration` writes into the file is
-:mod:`olearm.calibration.subject`; this module knows the format name, its versions, how to
-read JSON refusing anything loose, and how to write it atomically.
-
-
-Format ``olearm-calibration`` version 2, units in the key names::
-
-    {"format": "olearm-calibration", "version": 2, "side": "right",
-     "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
-     "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
-     "carrying_angle_rad": 0.19198621771937624,
-     "ole": {"elbow_flexion": {"radius_m": 0.025, "mm_per_count": 0.02, "zero_count": -12.5,
-             "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
-     "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
-               "R_model_sensor": [[...]]}, ...},
-     "report": {...}}
-
-``carrying_angle_rad`` is the model's elbow carrying angle. Version 1 files (olearm before
-2026-12-13) are read too: they carried it as an optional ``carrying_angle_deg`` (0 if
-absent), whose conversion back to radians was off by an ulp for some angles. Floats are
-written by ``repr``, so a round trip gives the same values and the same bytes. Reading
-refuses, naming the key and what was expected: other formats or versions, missing, unknown
-or repeated keys, wrong types, NaN, infinite or out-of-range numbers, and values the
-calibration classes reject. Writes are atomic.
+What a :class:`~olearm.calibration.subject.SubjectCalibration` writes into the file (format
+``olearm-calibration``, the keys and their units, version 1 and 2) is
+:mod:`olearm.calibration.subject`; this module knows the format's name and versions, reads
+JSON refusing anything loose (repeated keys, NaN or infinite constants, absurd nesting,
+non-UTF-8 text), gives typed access that names the key path of a bad value, and writes
+floats by ``repr`` (a round trip gives the same bytes), atomically.
 """
 
 from __future__ import annotations
