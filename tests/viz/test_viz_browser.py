@@ -37,6 +37,7 @@ DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
 SIZE = (800, 600)
 MIN_ARM_PIXELS = 3000  # measured 11 000-17 000 of 480 000 at 800x600 (~11 000 at 640x480)
 MIN_MOVED_PIXELS = 1000  # measured 7 000-13 000
+LATE_SHOTS_MS = (280, 1000, 3000)  # virtual times of the "late" animation shot, tried in turn
 
 
 def _empty_scene_shot(folder: Path, size: tuple[int, int] = SIZE) -> Path:
@@ -75,12 +76,20 @@ def test_exported_animation_shows_the_arm_and_moves(tmp_path: Path) -> None:
     page = tmp_path / "motion.html"  # played 10x faster than real time: less virtual time
     play(est, sim, arm=arm, specific_force=meas, gravity=True, html=page, loop=False, speed=10)
     early = screenshot(page, tmp_path / "early.png", size=small, virtual_time_ms=30)
-    late = screenshot(page, tmp_path / "late.png", size=small, virtual_time_ms=280)
-    counts = {
-        "early": changed_pixels(early, empty),
-        "late": changed_pixels(late, empty),
-        "moved": changed_pixels(early, late),
-    }
+    # On a loaded machine the animation may start later in virtual time than the page (seen
+    # once: two identical shots at 30 and 280 ms): look later before calling it frozen.
+    for late_ms in LATE_SHOTS_MS:
+        late = screenshot(
+            page, tmp_path / f"late_{late_ms}.png", size=small, virtual_time_ms=late_ms
+        )
+        counts = {
+            "early": changed_pixels(early, empty),
+            "late": changed_pixels(late, empty),
+            "moved": changed_pixels(early, late),
+            "late_ms": late_ms,
+        }
+        if counts["moved"] > MIN_MOVED_PIXELS:
+            break
     _record(tmp_path, **counts)
     assert min(counts["early"], counts["late"]) > MIN_ARM_PIXELS
     assert counts["moved"] > MIN_MOVED_PIXELS
