@@ -51,6 +51,7 @@ from olearm.calibration.quality import (
 from olearm.calibration.report import AccelFitReport, CalibrationReport, OleFitReport
 from olearm.calibration.session import CalibrationSession, PoseHold
 from olearm.calibration.subject import SubjectCalibration
+from olearm.calibration.uncertainty import CalibrationUncertainty, ole_fit_uncertainty
 from olearm.errors import CalibrationError, OlearmError
 from olearm.sensors.accel import AccelErrors
 from olearm.sensors.ole import OleSensor
@@ -307,10 +308,16 @@ def calibrate(
         warnings.append(unread)
     ole: dict[str, OleSensor] = {}
     ole_rep: dict[str, OleFitReport] = {}
+    offset_sd: dict[str, float] = {}
+    gain_sd: dict[str, float] = {}
     for j in OLE_JOINTS:
         mmpc = rec.meta.device.ole_mm_per_count
         ole[j], resid, idx, note = _fit_ole(j, data, mmpc, ole_fit, ole_degree)
         ole_rep[j] = ole_report(j, ole[j], resid, idx, session.holds, note, lim)
+        a_ref = np.array([r[1] for r in _ole_rows(j, data)])
+        distinct = np.unique(np.round(a_ref, 1)).size
+        n_par = min(ole_degree, distinct - 1) + 1 if ole_fit == "poly" else distinct
+        offset_sd[j], gain_sd[j] = ole_fit_uncertainty(a_ref, resid, n_par)
     on_body = np.array([POSES[d.hold.pose].on_body for d in data])
     body_data = [d for d, b in zip(data, on_body, strict=True) if b]
     q_ref, q_sd = _reference(body_data, ole, pose_sd_deg, goniometer_sd_deg)
@@ -368,5 +375,8 @@ def calibrate(
         **extra_prov,
         **dict(provenance or {}),
     }
-    cal = SubjectCalibration(ole, accel, body, rec.meta.side, prov)
+    unc = CalibrationUncertainty(
+        offset_sd, gain_sd, {f: float(np.max(mount_sd[k])) for k, f in enumerate(SENSOR_FRAMES)}
+    )
+    cal = SubjectCalibration(ole, accel, body, rec.meta.side, prov, unc)
     return cal, CalibrationReport(ole_rep, accel_rep, holds, tuple(warnings))

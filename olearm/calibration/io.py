@@ -1,7 +1,7 @@
 """Calibration files, the format's envelope: strict JSON reading and writing.
 
 What a :class:`~olearm.calibration.subject.SubjectCalibration` writes into the file (format
-``olearm-calibration``, the keys and their units, version 1 and 2) is
+``olearm-calibration``, the keys and their units, versions 1 to 3) is
 :mod:`olearm.calibration.subject`; this module knows the format's name and versions, reads
 JSON refusing anything loose (repeated keys, NaN or infinite constants, absurd nesting,
 non-UTF-8 text), gives typed access that names the key path of a bad value, and writes
@@ -34,8 +34,8 @@ __all__ = [
 ]
 
 FORMAT = "olearm-calibration"
-VERSION = 2
-READ_VERSIONS = (1, 2)
+VERSION = 3
+READ_VERSIONS = (1, 2, 3)
 """File versions this olearm reads (it writes :data:`VERSION`)."""
 
 

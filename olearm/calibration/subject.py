@@ -6,10 +6,10 @@ its file.
 :class:`~olearm.calibration.model.AccelCalibration`. :meth:`SubjectCalibration.apply` turns a
 recording into :class:`~olearm.calibration.model.Measurements` in the model's frames.
 
-The file, format ``olearm-calibration`` version 2 (the envelope and strict JSON reading are
+The file, format ``olearm-calibration`` version 3 (the envelope and strict JSON reading are
 :mod:`olearm.calibration.io`), units in the key names::
 
-    {"format": "olearm-calibration", "version": 2, "side": "right",
+    {"format": "olearm-calibration", "version": 3, "side": "right",
      "provenance": {"kind": "fitted", "session": ..., "olearm_version": ...},
      "segment_lengths_m": {"upper_arm": 0.32, "forearm": 0.25, ...},
      "carrying_angle_rad": 0.19198621771937624,
@@ -17,9 +17,15 @@ The file, format ``olearm-calibration`` version 2 (the envelope and strict JSON 
              "table": {"radius_m": 0.025, "alpha_c_rad": [...], "dx_c_m": [...]}}, ...},
      "accel": {"forearm_sensor": {"bias_g": [...], "scale": [...], "misalignment": [[...]],
                "R_model_sensor": [[...]]}, ...},
+     "uncertainty": {"ole_offset_sd_rad": {"elbow_flexion": 0.0087, ...},
+                     "ole_gain_sd": {"elbow_flexion": 0.02, ...},
+                     "mounting_sd_rad": {"forearm_sensor": 0.0087, ...}},
      "report": {...}}
 
-``carrying_angle_rad`` is the model's elbow carrying angle. Version 1 files (olearm before
+``carrying_angle_rad`` is the model's elbow carrying angle. ``uncertainty`` (optional, null
+allowed) is the :class:`~olearm.calibration.uncertainty.CalibrationUncertainty`: the SDs of
+what the calibration leaves wrong; without it the typical values are assumed. Version 2
+files (before 2026-12-17) have none. Version 1 files (olearm before
 2026-12-13) are read too: they carried it as an optional ``carrying_angle_deg`` (0 if
 absent), whose conversion back to radians was off by an ulp for some angles. Floats are
 written by ``repr``, so a round trip gives the same values and the same bytes. Reading
@@ -54,6 +60,7 @@ from olearm.calibration.io import (
 )
 from olearm.calibration.model import NOMINAL_OLE_RADIUS_M, AccelCalibration, Measurements
 from olearm.calibration.report import CalibrationReport, json_ready
+from olearm.calibration.uncertainty import CalibrationUncertainty
 from olearm.errors import OlearmError, UnknownNameError
 from olearm.recording.model import AlignedSamples, DeviceConstants, Recording
 from olearm.sensors.accel import AccelErrors
@@ -79,6 +86,8 @@ class SubjectCalibration:
         lengths: segment lengths [m].
         side: "right" or "left".
         provenance: where this calibration came from.
+        uncertainty: the SDs of what this calibration leaves wrong; None: not known
+            (:attr:`trust` then gives the typical values).
     """
 
     ole: dict[str, OleSensor]
@@ -86,6 +95,14 @@ class SubjectCalibration:
     lengths: SegmentLengths = field(default_factory=SegmentLengths)
     side: str = "right"
     provenance: dict[str, str] = field(default_factory=dict)
+    uncertainty: CalibrationUncertainty | None = None
+
+    @property
+    def trust(self) -> CalibrationUncertainty:
+        """The calibration's uncertainty, the typical one if it states none."""
+        return (
+            self.uncertainty if self.uncertainty is not None else CalibrationUncertainty.typical()
+        )
 
     def __post_init__(self) -> None:
         for j in self.ole:
@@ -202,11 +219,13 @@ def calibration_to_dict(cal: SubjectCalibration) -> dict[str, Any]:
         "carrying_angle_rad": cal.lengths.carrying_angle,
         "ole": ole,
         "accel": accel,
+        "uncertainty": None if cal.uncertainty is None else cal.uncertainty.as_dict(),
     }
 
 
 def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibration:
-    """Rebuild a calibration from a parsed version-1 or -2 dict; see the module docstring."""
+    """Rebuild a calibration from a parsed version-1, -2 or -3 dict; see the module
+    docstring."""
     rd = JsonReader(source)
     top: tuple[str, ...] = (
         "format",
@@ -224,12 +243,16 @@ def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibra
         raise rd.fail(
             "version",
             f"unsupported version {json.dumps(version)} (this olearm reads "
-            f"{' and '.join(map(str, READ_VERSIONS))})",
+            f"{', '.join(map(str, READ_VERSIONS[:-1]))} and {READ_VERSIONS[-1]})",
         )
-    carry_key = "carrying_angle_rad" if version == VERSION else "carrying_angle_deg"
-    if version == VERSION:
+    v = version if type(version) is int else 0
+    carry_key = "carrying_angle_rad" if v >= 2 else "carrying_angle_deg"
+    if v >= 2:
         top = (*top, carry_key)
-    d = rd.obj(d, "", top, optional=("report",) if version == VERSION else ("report", carry_key))
+    optional: tuple[str, ...] = ("report",) if v >= 2 else ("report", carry_key)
+    if v >= 3:
+        optional = (*optional, "uncertainty")
+    d = rd.obj(d, "", top, optional=optional)
     prov = d["provenance"]
     if not isinstance(prov, dict) or not all(isinstance(v, str) for v in prov.values()):
         raise rd.fail("provenance", "expected an object of strings")
@@ -286,11 +309,24 @@ def calibration_from_dict(d: Any, source: str = "calibration") -> SubjectCalibra
         side = d["side"]
         if side not in ("right", "left"):
             raise rd.fail("side", f"expected 'right' or 'left', got {side!r}")
-        return SubjectCalibration(ole, accel, lengths, side, dict(prov))
+        unc = _read_uncertainty(rd, d.get("uncertainty"))
+        return SubjectCalibration(ole, accel, lengths, side, dict(prov), unc)
     except CalibrationFileError:
         raise
     except OlearmError as exc:
         raise CalibrationFileError(str(exc), source=source) from exc
+
+
+def _read_uncertainty(rd: JsonReader, u: Any) -> CalibrationUncertainty | None:
+    if u is None:
+        return None
+    keys = ("ole_offset_sd_rad", "ole_gain_sd", "mounting_sd_rad")
+    e = rd.obj(u, "uncertainty", keys)
+    parts = []
+    for k, names in zip(keys, (OLE_JOINTS, OLE_JOINTS, SENSOR_FRAMES), strict=True):
+        sub = rd.obj(e[k], f"uncertainty.{k}", names)
+        parts.append({n: rd.num(sub[n], f"uncertainty.{k}.{n}") for n in names})
+    return build(rd, "uncertainty", CalibrationUncertainty, *parts)
 
 
 def save_calibration(

@@ -26,6 +26,7 @@ from olearm.arm.model import GRAVITY_WORLD, ArmModel
 from olearm.arm.spec import JOINT_NAMES, JOINTS, OLE_JOINTS, SENSOR_FRAMES
 from olearm.calibration.model import NOMINAL_OLE_RADIUS_M, AccelCalibration
 from olearm.calibration.subject import SubjectCalibration
+from olearm.calibration.uncertainty import CalibrationUncertainty
 from olearm.errors import OlearmError, ShapeError
 from olearm.recording.model import DeviceConstants, Recording, RecordingMeta
 from olearm.sensors.accel import STANDARD_GRAVITY, AccelErrors
@@ -179,7 +180,9 @@ def sample_subject(
         )
         mount = Rotation.from_rotvec(np.deg2rad(rng.normal(0, err.mount_sd_deg, 3))).as_matrix()
         accel[f] = AccelCalibration(errors, mount)
-    cal = SubjectCalibration(ole, accel, lengths, side, {"kind": "simulated truth"})
+    cal = SubjectCalibration(
+        ole, accel, lengths, side, {"kind": "simulated truth"}, CalibrationUncertainty.zero()
+    )
     return cal, betas
 
 

@@ -61,6 +61,29 @@ def test_ole_error_at_held_out_angles_is_within_1_deg(thorough) -> None:
         assert report.ole[j].ok
 
 
+def test_the_fit_states_its_uncertainty_and_the_error_is_inside_it(fitted) -> None:
+    """The OLE curve's error against the truth over the calibrated range stays within 3 of
+    the SDs the fit states (σ₀² + (σ_g a)²), and those SDs are neither zero nor absurd; the
+    mountings' SDs are the fit's own."""
+    true, cal, _, report = fitted
+    unc = cal.uncertainty
+    assert unc is not None and cal.trust is unc
+    for j, sensor in cal.ole.items():
+        assert sensor.table is not None
+        a = np.linspace(sensor.table.alpha_c[0], sensor.table.alpha_c[-1], 200)
+        t = true.ole[j]
+        counts = t.angle_to_displacement(a) * 1e3 / t.mm_per_count + t.zero_count
+        err = sensor.counts_to_angle(counts, warn=False) - a
+        sd = np.hypot(unc.ole_offset_sd[j], unc.ole_gain_sd[j] * a)
+        assert np.deg2rad(0.02) < unc.ole_offset_sd[j] < np.deg2rad(3.0), j
+        assert 1e-4 < unc.ole_gain_sd[j] < 0.1, j
+        assert np.max(np.abs(err) / sd) < 3.0, (j, np.rad2deg(np.abs(err).max()))
+    for f in cal.accel:
+        assert unc.mounting_sd[f] == pytest.approx(
+            np.deg2rad(max(report.accel[f].mounting_sd_deg)), rel=1e-12
+        )
+
+
 def test_accelerometer_bias_scale_and_mounting_are_recovered(thorough) -> None:
     """Bias within 1 mg (target 5 mg), mounting within 1° (the target), and within three of
     the fit's own predicted SDs per axis."""

@@ -87,7 +87,7 @@ def test_carrying_angle_round_trips_exactly_and_version_1_files_still_read(
     def version_1(deg: float | None) -> Any:
         def f(d: dict) -> None:
             d["version"] = 1
-            del d["carrying_angle_rad"]
+            del d["carrying_angle_rad"], d["uncertainty"]
             if deg is not None:
                 d["carrying_angle_deg"] = deg
 
@@ -100,6 +100,41 @@ def test_carrying_angle_round_trips_exactly_and_version_1_files_still_read(
         load_calibration(_edit(tmp_path, cal, _delete("carrying_angle_rad")))
     with pytest.raises(CalibrationFileError, match=r"unknown key.*carrying_angle_deg"):
         load_calibration(_edit(tmp_path, cal, _set("carrying_angle_deg", 11.5)))
+
+
+def test_the_uncertainty_round_trips_and_older_files_have_none(
+    tmp_path: Path, cal: SubjectCalibration
+) -> None:
+    import dataclasses
+
+    from olearm.calibration.uncertainty import CalibrationUncertainty
+
+    rng = np.random.default_rng(5)
+    unc = CalibrationUncertainty(
+        {j: float(v) for j, v in zip(cal.ole, rng.uniform(0, 0.02, 3), strict=True)},
+        {j: float(v) for j, v in zip(cal.ole, rng.uniform(0, 0.05, 3), strict=True)},
+        {f: float(v) for f, v in zip(cal.accel, rng.uniform(0, 0.02, 3), strict=True)},
+    )
+    save_calibration(dataclasses.replace(cal, uncertainty=unc), tmp_path / "u.json")
+    back = load_calibration(tmp_path / "u.json")
+    assert back.uncertainty == unc and back.trust == unc
+    save_calibration(dataclasses.replace(cal, uncertainty=None), tmp_path / "none.json")
+    assert load_calibration(tmp_path / "none.json").uncertainty is None
+
+    def version_2(d: dict) -> None:
+        d["version"] = 2
+        del d["uncertainty"]
+
+    old = load_calibration(_edit(tmp_path, dataclasses.replace(cal, uncertainty=unc), version_2))
+    assert old.uncertainty is None
+    assert old.trust == CalibrationUncertainty.typical()
+    assert old.trust.ole_gain_sd["elbow_flexion"] == pytest.approx(0.02, abs=1e-15)
+    with pytest.raises(CalibrationFileError, match=r"unknown key.*uncertainty"):
+
+        def v2_with(d: dict) -> None:
+            d["version"] = 2
+
+        load_calibration(_edit(tmp_path, dataclasses.replace(cal, uncertainty=unc), v2_with))
 
 
 def test_nominal_calibration_without_tables_round_trips(tmp_path: Path) -> None:
@@ -137,10 +172,20 @@ def _set(path: str, value: Any) -> Any:
     return f
 
 
+def _uncertainty(part: str, name: str, value: Any) -> Any:
+    from olearm.calibration.uncertainty import CalibrationUncertainty
+
+    def f(d: dict) -> None:
+        d["uncertainty"] = CalibrationUncertainty.typical().as_dict()
+        d["uncertainty"][part][name] = value
+
+    return f
+
+
 @pytest.mark.parametrize(
     ("change", "words"),
     [
-        (_set("version", 3), ["version", "unsupported version 3", "reads 1 and 2"]),
+        (_set("version", 4), ["version", "unsupported version 4", "reads 1, 2 and 3"]),
         (_set("version", True), ["version", "unsupported version true"]),
         (_set("version", 2.0), ["version", "unsupported version 2.0"]),
         (_set("ole.elbow_flexion.zero_count", 10**400), ["zero_count", "out of range"]),
@@ -167,6 +212,16 @@ def _set(path: str, value: Any) -> Any:
         (_set("provenance", ["x"]), ["provenance", "object of strings"]),
         (_set("carrying_angle_rad", 1.05), ["carrying_angle_rad", "plausible range"]),
         (_set("carrying_angle_rad", "0.2"), ["carrying_angle_rad", "number"]),
+        (_set("uncertainty", {"ole_gain_sd": {}}), ["uncertainty.ole_offset_sd_rad", "missing"]),
+        (
+            _uncertainty("ole_gain_sd", "elbow_flexion", -0.01),
+            ["uncertainty", "ole_gain_sd['elbow_flexion']", ">= 0"],
+        ),
+        (
+            _uncertainty("mounting_sd_rad", "hand_sensor", "small"),
+            ["uncertainty.mounting_sd_rad.hand_sensor", "number"],
+        ),
+        (_uncertainty("ole_gain_sd", "knee", 0.01), ["uncertainty.ole_gain_sd", "unknown key"]),
     ],
 )
 def test_bad_content_is_refused_naming_the_key(
