@@ -40,7 +40,7 @@ _LAZY = {
     "track": "olearm.estimation.tracking",
     "METHODS": "olearm.estimation.methods",
     "Estimate": "olearm.estimation.estimate",
-    "EkfConfig": "olearm.estimation.filter_model",
+    "EkfConfig": "olearm.estimation.config",
     "simulate_protocol": "olearm.simulation.synth",
     "simulate_trajectory": "olearm.simulation.synth",
 }
@@ -74,8 +74,8 @@ if TYPE_CHECKING:
     from olearm.arm.model import ArmModel
     from olearm.calibration.fit import calibrate
     from olearm.calibration.subject import SubjectCalibration, load_calibration
+    from olearm.estimation.config import EkfConfig
     from olearm.estimation.estimate import Estimate
-    from olearm.estimation.filter_model import EkfConfig
     from olearm.estimation.methods import METHODS
     from olearm.estimation.tracking import track
     from olearm.recording.files import read_recording, write_recording

@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from olearm.arm.model import ArmModel
 from olearm.calibration.subject import SubjectCalibration
-from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.config import EkfConfig
 from olearm.estimation.tracking import track_measurements
 from olearm.simulation.synth import Simulation, simulate_protocol
 

@@ -128,3 +128,12 @@ class Measurements:
             else:
                 raise UnknownNameError("channel kind", c.kind, ["ole", "accel"])
         return z, usable
+
+    def channel_saturated(self, layout: ChannelLayout = DEFAULT_LAYOUT) -> np.ndarray:
+        """(m, len(layout)): the channels whose reading hit a rail (accelerometers only)."""
+        out = np.zeros((np.asarray(self.t).size, len(layout)), bool)
+        for i, c in enumerate(layout.channels):
+            if c.kind == "accel":
+                k = SENSOR_FRAMES.index(c.target)
+                out[:, i] = self.present[:, _MODULE_OF_NODE[c.node]] & self.accel_saturated[:, k]
+        return out

@@ -9,8 +9,12 @@ sample::
 
 Columns: ``t`` [s] (optional when reading); per joint ``<joint>_deg`` [deg] (also read:
 ``<joint>_rad`` and a bare ``<joint>`` [rad]); optionally its standard deviation
-``<joint>_sd_deg`` (or ``<joint>_sd_rad``), ``nan`` where a method gives none. Column order
-is free. Values are written with 6 decimals.
+``<joint>_sd_deg`` (or ``<joint>_sd_rad``), ``nan`` where a method gives none. A filter's
+estimate adds ``rest`` (1 where the arm was at rest) and, per sensor channel,
+``flags_<channel>``: that sample's fault flags, the sum of the bits of
+:data:`~olearm.estimation.health.FLAG_BITS` (0: nothing wrong; 1 gated, 2 faulty, 4 stuck,
+8 jump, 16 implausible, 32 saturated, 64 dead node). Column order is free. Values are
+written with 6 decimals, flags as integers.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from olearm._files import atomic_write_text
 from olearm.errors import FormatError, OlearmError
 
 __all__ = [
+    "FLAGS_PREFIX",
     "AngleTable",
     "angles_header",
     "format_angle_rows",
@@ -45,6 +50,9 @@ class AngleTable:
         q_sd: their standard deviations [rad], (n, nj), NaN where the file has none.
         has_sd: whether the file has any SD column.
         source: the file.
+        rest: the ``rest`` column (n,) bool, or None.
+        flag_channels: the channels of the ``flags_<channel>`` columns, in file order.
+        flags: those columns (n, len(flag_channels)) uint8, or None.
     """
 
     t: np.ndarray | None
@@ -53,24 +61,49 @@ class AngleTable:
     q_sd: np.ndarray
     has_sd: bool
     source: str
+    rest: np.ndarray | None = None
+    flag_channels: tuple[str, ...] = ()
+    flags: np.ndarray | None = None
 
 
-def angles_header(joint_names: Sequence[str], with_sd: bool = True) -> str:
-    """The header line (with its newline): ``t``, the angles, then their SDs."""
+def angles_header(
+    joint_names: Sequence[str], with_sd: bool = True, flag_channels: Sequence[str] = ()
+) -> str:
+    """The header line (with its newline): ``t``, the angles, their SDs, and with
+    ``flag_channels`` the ``rest`` and ``flags_<channel>`` columns."""
     cols = [f"{j}_deg" for j in joint_names]
     if with_sd:
         cols += [f"{j}_sd_deg" for j in joint_names]
+    if flag_channels:
+        cols += ["rest", *(f"{FLAGS_PREFIX}{c}" for c in flag_channels)]
     return ",".join(["t", *cols]) + "\n"
 
 
-def format_angle_rows(t: np.ndarray, q: np.ndarray, q_sd: np.ndarray | None = None) -> str:
-    """Data lines for samples: ``t`` [s], ``q`` [rad] (n, nj) and ``q_sd`` [rad], in degrees."""
+FLAGS_PREFIX = "flags_"
+"""Prefix of a channel's flag column."""
+
+
+def format_angle_rows(
+    t: np.ndarray,
+    q: np.ndarray,
+    q_sd: np.ndarray | None = None,
+    rest: np.ndarray | None = None,
+    flags: np.ndarray | None = None,
+) -> str:
+    """Data lines for samples: ``t`` [s], ``q`` [rad] (n, nj) and ``q_sd`` [rad], in degrees,
+    then (both or neither) ``rest`` (n,) and ``flags`` (n, n_channels) as integers."""
     t = np.atleast_1d(np.asarray(t, float))
     cols = [t[:, None], np.rad2deg(np.atleast_2d(q))]
     if q_sd is not None:
         cols.append(np.rad2deg(np.atleast_2d(q_sd)))
     data = np.hstack(cols)
-    return "".join(",".join(f"{v:.6f}" for v in row) + "\n" for row in data)
+    lines = [",".join(f"{v:.6f}" for v in row) for row in data]
+    if (rest is None) != (flags is None):
+        raise OlearmError("angle rows: give both rest and flags, or neither")
+    if rest is not None and flags is not None:
+        ints = np.column_stack([np.atleast_1d(rest).astype(np.int64), np.atleast_2d(flags)])
+        lines = [a + "," + ",".join(map(str, b.tolist())) for a, b in zip(lines, ints, strict=True)]
+    return "".join(line + "\n" for line in lines)
 
 
 def write_angles_csv(
@@ -79,6 +112,10 @@ def write_angles_csv(
     joint_names: Sequence[str],
     q: np.ndarray,
     q_sd: np.ndarray | None = None,
+    *,
+    rest: np.ndarray | None = None,
+    flags: np.ndarray | None = None,
+    flag_channels: Sequence[str] = (),
 ) -> None:
     """Write an angle file atomically (see the module docstring).
 
@@ -88,23 +125,38 @@ def write_angles_csv(
         joint_names: the nj joints.
         q: angles [rad], (n, nj).
         q_sd: their SDs [rad], (n, nj), or None for no SD columns.
+        rest: at rest per sample (n,), or None (then no rest and flag columns).
+        flags: per-sample, per-channel fault flags (n, len(flag_channels)).
+        flag_channels: the channels of ``flags``.
     """
-    text = angles_header(joint_names, q_sd is not None) + format_angle_rows(t, q, q_sd)
-    atomic_write_text(path, text)
+    if (flags is not None) and len(flag_channels) != np.shape(flags)[1]:
+        raise OlearmError(
+            f"{len(flag_channels)} flag channels for flags of shape {np.shape(flags)}"
+        )
+    head = angles_header(joint_names, q_sd is not None, flag_channels if flags is not None else ())
+    atomic_write_text(path, head + format_angle_rows(t, q, q_sd, rest, flags))
 
 
 def _columns(
     header: list[str], source: str
-) -> tuple[int | None, list[tuple[str, int, bool]], dict[str, tuple[int, bool]]]:
-    """t column, angle columns (joint, col, degrees) and SD columns {joint: (col, degrees)}."""
+) -> tuple[int | None, list[tuple[str, int, bool]], dict[str, tuple[int, bool]], dict[str, int]]:
+    """t column, angle columns (joint, col, degrees), SD columns {joint: (col, degrees)} and
+    the flag columns {"rest" or channel: col}."""
     t_col = None
     angles: list[tuple[str, int, bool]] = []
     sds: dict[str, tuple[int, bool]] = {}
+    marks: dict[str, int] = {}
     for col, name in enumerate(header):
         if name == "t":
             if t_col is not None:
                 raise FormatError("two 't' columns", source=source, line=1, field="t")
             t_col = col
+            continue
+        if name == "rest" or name.startswith(FLAGS_PREFIX):
+            key = name if name == "rest" else name[len(FLAGS_PREFIX) :]
+            if not key or key in marks:
+                raise FormatError(f"empty or duplicate column {name!r}", source=source, line=1)
+            marks[key] = col
             continue
         deg = name.endswith("_deg")
         base = name[:-4] if deg else name[:-4] if name.endswith("_rad") else name
@@ -128,7 +180,7 @@ def _columns(
                 line=1,
                 field=header[col],
             )
-    return t_col, angles, sds
+    return t_col, angles, sds, marks
 
 
 def _numbers(body: list[tuple[int, list[str]]], header: list[str], source: str) -> np.ndarray:
@@ -181,9 +233,10 @@ def read_angles_csv(path: str | Path) -> AngleTable:
             raise FormatError(
                 f"{len(row)} fields, the header has {len(header)}", source=source, line=line
             )
-    t_col, angles, sds = _columns(header, source)
+    t_col, angles, sds, marks = _columns(header, source)
     data = _numbers(body, header, source)
     must_be_finite = [c for _, c, _ in angles] + ([t_col] if t_col is not None else [])
+    must_be_finite += list(marks.values())
     bad = ~np.isfinite(data[:, must_be_finite])
     if bad.any():
         r, c = np.argwhere(bad)[0]
@@ -210,4 +263,32 @@ def read_angles_csv(path: str | Path) -> AngleTable:
             sd[:, k] = np.deg2rad(data[:, sc]) if sdeg else data[:, sc]
     if np.any(sd < 0):
         raise OlearmError(f"{source}: a standard deviation is negative")
-    return AngleTable(t, tuple(a[0] for a in angles), q, sd, bool(sds), source)
+    rest, channels, flags = _marks(data, marks, header, body, source)
+    return AngleTable(
+        t, tuple(a[0] for a in angles), q, sd, bool(sds), source, rest, channels, flags
+    )
+
+
+def _marks(
+    data: np.ndarray,
+    marks: dict[str, int],
+    header: list[str],
+    body: list[tuple[int, list[str]]],
+    source: str,
+) -> tuple[np.ndarray | None, tuple[str, ...], np.ndarray | None]:
+    """The rest and flag columns, checked: rest 0 or 1, flags integers 0-255."""
+    for key, col in marks.items():
+        v = data[:, col]
+        top = 1 if key == "rest" else 255
+        bad = np.flatnonzero((v != np.round(v)) | (v < 0) | (v > top))
+        if bad.size:
+            raise FormatError(
+                f"expected an integer 0-{top}, got {body[bad[0]][1][col]!r}",
+                source=source,
+                line=body[bad[0]][0],
+                field=header[col],
+            )
+    rest = data[:, marks["rest"]].astype(bool) if "rest" in marks else None
+    channels = tuple(k for k in marks if k != "rest")
+    flags = data[:, [marks[c] for c in channels]].astype(np.uint8) if channels else None
+    return rest, channels, flags

@@ -1,11 +1,8 @@
-"""The EKF tracker: OLE joint angles and three accelerometers fused on the arm model.
+"""The EKF's offline forward pass: OLE joint angles and three accelerometers fused on the arm
+model, cycle by cycle (:class:`~olearm.estimation.tracker.EkfTracker`: screening, rest,
+prediction, gated update, sensor health), keeping what the smoothers need.
 
-See :mod:`olearm.estimation.filter_model` for the state-space model. Per polling cycle
-the filter predicts, then updates with whatever arrived: missing replies simply drop
-their rows, saturated accelerometer samples are not used, and each OLE angle and each
-module's specific force is gated by its Mahalanobis distance (a block rejected
-``max_rejects`` times in a row is let through, so the filter can re-acquire). Joint
-limits are enforced after each update.
+See :mod:`olearm.estimation.filter_model` for the state-space model.
 """
 
 from __future__ import annotations
@@ -19,21 +16,16 @@ from tqdm import tqdm
 from olearm.arm.model import ArmModel
 from olearm.calibration.model import Measurements
 from olearm.errors import OlearmError
-from olearm.estimation.filter_model import EkfConfig, FilterModel, Layout
-from olearm.estimation.kalman import GatedEKF
-from olearm.estimation.kernels import clamp_to_limits
-from olearm.estimation.naive import naive_update
-from olearm.estimation.start import initial_fit
+from olearm.estimation.config import EkfConfig
+from olearm.estimation.health import STEP_FLAGS
+from olearm.estimation.lag_window import LagWindow
+from olearm.estimation.tracker import EkfTracker
 from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
-__all__ = [
-    "OLE_PLAUSIBLE_MARGIN_DEG",
-    "EkfTracker",
-    "FilterRun",
-    "StepResult",
-    "measurement_masks",
-    "run_ekf",
-]
+__all__ = ["FilterRun", "measurement_masks", "run_ekf"]
+
+_RESTARTED = STEP_FLAGS["restarted"]
+_REST = STEP_FLAGS["rest"]
 
 
 @dataclass
@@ -53,7 +45,15 @@ class FilterRun:
         implausible_ole: OLE samples not used because impossible for the joint (3,).
         restarted: steps at which the filter restarted after a long silence (n,) bool.
         layout: the sensor channels of ``innovation`` and ``rejected``.
-        x_prior, P_prior, P_post, F: kept for the smoother when requested.
+        flags: per-step, per-channel fault flags (n, n_channels) uint8
+            (:data:`~olearm.estimation.health.FLAG_BITS`).
+        step_flags: per-step flags (n,) (:data:`~olearm.estimation.health.STEP_FLAGS`).
+        rest: steps predicted with the rest model (n,) bool.
+        x_prior, P_prior, P_post, F, F_rest: kept for the smoother when requested (the
+            transition into step k is ``F_rest`` where ``rest[k]``, else ``F``).
+        slip_sd: the OLE slip states' SD [rad] (empty without them).
+        x_smooth, sd_smooth: the smoothed states and SDs (n, nx) when the pass smoothed as
+            it went (``run_ekf(smooth_lag_steps=...)``), else None.
         info: time step, first step.
     """
 
@@ -68,222 +68,18 @@ class FilterRun:
     implausible_ole: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
     restarted: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     layout: ChannelLayout = field(default=DEFAULT_LAYOUT, repr=False)
+    flags: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.uint8))
+    step_flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
+    rest: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     x_prior: np.ndarray | None = None
     P_prior: np.ndarray | None = None
     P_post: np.ndarray | None = None
     F: np.ndarray | None = None
+    F_rest: np.ndarray | None = None
+    slip_sd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x_smooth: np.ndarray | None = None
+    sd_smooth: np.ndarray | None = None
     info: dict[str, float] = field(default_factory=dict)
-
-
-OLE_PLAUSIBLE_MARGIN_DEG = 30.0
-"""An OLE angle further than this beyond its joint's limits is a fault, not used [deg]."""
-
-
-@dataclass
-class StepResult:
-    """One EKF step.
-
-    Attributes:
-        x: posterior state (nx,) (a view: copy it to keep it).
-        innovation: innovation of the stacked rows used (len(layout.idx),).
-        rows: which sensor rows the innovation's first entries are.
-        nis: NIS over the sensor rows used (NaN if none).
-        dof: sensor rows used.
-        rejected: channels rejected by the gate (n_channels,).
-    """
-
-    x: np.ndarray
-    innovation: np.ndarray
-    rows: np.ndarray
-    nis: float
-    dof: int
-    rejected: np.ndarray
-
-
-class EkfTracker:
-    """The EKF, one polling cycle at a time (what :func:`run_ekf` and live tracking use).
-
-    Args:
-        arm: the default human arm model.
-        cfg: tuning.
-        dt: polling period [s].
-        naive: finite-difference Jacobians and filterpy's stock predict and update
-            (reference).
-    """
-
-    def __init__(
-        self,
-        arm: ArmModel,
-        cfg: EkfConfig | None,
-        dt: float,
-        *,
-        naive: bool = False,
-        layout: ChannelLayout = DEFAULT_LAYOUT,
-    ) -> None:
-        if not arm.is_arm:
-            raise OlearmError("the EKF needs the human arm model with its three sensor frames")
-        if not np.isfinite(dt) or dt <= 0:
-            raise OlearmError(f"time step must be > 0 s, got {dt}")
-        self.arm = arm
-        self.cfg = cfg or EkfConfig()
-        self.fm = FilterModel(arm, self.cfg, dt, layout)
-        self.layout = self.fm.layout
-        self.kf = GatedEKF(dim_x=self.fm.nx, dim_z=self.fm.H0.shape[0])
-        self.kf.F, self.kf.Q = self.fm.F, self.fm.Q
-        self.naive = naive
-        self.started = False
-        self.steps = 0
-        n = self.fm.n_sensor
-        self._z = np.empty(self.fm.H0.shape[0])
-        self._z[n:] = self.fm.prior_mean
-        self._hx = np.empty_like(self._z)
-        self._H = self.fm.H0.copy()
-        self._layouts: dict[int, Layout] = {}
-        self._bits = 1 << np.arange(len(self.layout), dtype=np.int64)
-        self._prior_bit = 1 << len(self.layout)
-        self._no_rejects = np.zeros(len(self.layout), bool)
-        self._no_rejects.flags.writeable = False
-        self._streak = np.zeros(len(self.layout), np.int64)
-        self._streaking = False
-        self._ole_channels = self.layout.kind_indices("ole")
-        ra = self.cfg.restart_after_s
-        self.restart_steps = int(np.ceil(ra / dt - 1e-9)) if np.isfinite(ra) else 2**62
-        margin = np.deg2rad(OLE_PLAUSIBLE_MARGIN_DEG)
-        self._ole_lo = arm.lower[self.fm.ole_idx] - margin
-        self._ole_hi = arm.upper[self.fm.ole_idx] + margin
-
-    def warm_up(self) -> None:
-        """Load the compiled kernels now (the first call otherwise costs ~0.2 s: a live
-        tracker must not spend that on its first cycle). Leaves the filter untouched."""
-        from olearm.estimation.kernels import sparse_predict, symmetric_update
-
-        nq = self.arm.nq
-        x = np.concatenate([self.fm.prior_mean, np.zeros(self.fm.nx - nq)])
-        hx, H = np.empty_like(self._hx), self.fm.H0.copy()
-        self.fm.measure(x, hx, H)
-        P0 = np.diag(self.fm.P0_diag)
-        symmetric_update(P0, np.ascontiguousarray(H), self.fm.R, hx * 0)
-        ptr = np.arange(x.size + 1, dtype=np.int64)
-        sparse_predict(ptr, ptr[:-1], np.ones(x.size), x, P0, P0)
-        clamp_to_limits(x.copy(), self.arm.lower, self.arm.upper)
-
-    @property
-    def x(self) -> np.ndarray:
-        """Current state estimate (nx,)."""
-        return self.kf.x[:, 0]
-
-    @property
-    def P(self) -> np.ndarray:
-        """Current state covariance (nx, nx)."""
-        return self.kf.P
-
-    def plausible(self, z: np.ndarray) -> np.ndarray:
-        """Which channels (..., n_channels) of stacked readings z (..., n_rows) could be
-        real: OLE angles within their joints' limits widened by
-        :data:`OLE_PLAUSIBLE_MARGIN_DEG` (see :meth:`plausible_ole`); others True."""
-        z = np.asarray(z, float)
-        out = np.ones((*z.shape[:-1], len(self.layout)), bool)
-        out[..., self._ole_channels] = self.plausible_ole(z[..., self.fm.ole_rows])
-        return out
-
-    def plausible_ole(self, ole: np.ndarray) -> np.ndarray:
-        """Which OLE angles [rad] (..., 3) a joint could have: within its limits widened by
-        :data:`OLE_PLAUSIBLE_MARGIN_DEG` (False for NaN). A reading beyond is a fault (a
-        stuck or wrapped encoder, a slipped wire), not motion, and is never used."""
-        a = np.asarray(ole, float)
-        return np.asarray((a >= self._ole_lo) & (a <= self._ole_hi))
-
-    def start(self, z: np.ndarray, mask: np.ndarray | None = None) -> None:
-        """Initialise from a first sample by a static fit.
-
-        Args:
-            z: the stacked sensor readings (n_rows,), NaN where absent.
-            mask: usable channels (n_channels,), e.g. False for a saturated module; all
-                finite ones if None. Implausible OLE angles are never used.
-        """
-        nq = self.arm.nq
-        z = np.array(z, float)
-        usable = np.isfinite(z)
-        if mask is not None:
-            usable &= self.layout.expand(mask)
-        usable &= self.layout.expand(self.plausible(z))
-        z[~usable] = np.nan
-        q0, P_q = initial_fit(self.fm, z, self.arm)
-        self.kf.x = np.concatenate([q0, np.zeros(self.fm.nx - nq)])[:, None]
-        P0 = np.diag(self.fm.P0_diag)
-        P0[:nq, :nq] += P_q  # init_sd_q on top of what the first sample leaves open
-        self.kf.P = P0
-        self.started = True
-        self.steps = 0
-        self._streak[:] = 0
-        self._streaking = False
-
-    def predict(self) -> None:
-        """Propagate the state one polling period."""
-        if self.naive:
-            self.kf.predict()
-        else:
-            self.kf.predict_sparse()
-
-    def update(self, z_sensor: np.ndarray, mask: np.ndarray) -> StepResult:
-        """Update with one cycle's measurements.
-
-        Args:
-            z_sensor: the stacked sensor readings (n_rows,), in the layout's units.
-            mask: usable channels (n_channels,) bool.
-
-        Returns:
-            The step's result; the state is clamped into the joint limits.
-        """
-        if not self.started:
-            raise OlearmError("EkfTracker.update before start()")
-        fm, kf, cfg, nq = self.fm, self.kf, self.cfg, self.arm.nq
-        with_prior = self.steps % fm.prior_every == 0
-        self.steps += 1
-        key = int(mask @ self._bits) + (self._prior_bit if with_prior else 0)
-        lay = self._layouts.get(key)
-        if lay is None:
-            lay = self._layouts[key] = Layout(mask, self.layout, nq, with_prior, fm.block_thr)
-        z = self._z
-        z[: fm.n_sensor] = z_sensor
-        s_thr, t_thr = lay.s_thr, lay.t_thr
-        streak = self._streak
-        if self._streaking:
-            open_gate = streak < cfg.max_rejects
-            s_thr = np.where(open_gate[lay.scalar_blocks], s_thr, np.inf)
-            t_thr = np.where(open_gate[lay.triple_blocks], t_thr, np.inf)
-        idx = lay.idx
-        if self.naive:
-            res = naive_update(kf, fm, z[idx], lay, s_thr, t_thr)
-        else:
-            fm.measure(kf.x[:, 0], self._hx, self._H)
-            rows = lay.rows
-            res = kf.update_gated(
-                z[rows],
-                self._hx[rows],
-                self._H[rows],
-                fm.R[rows],
-                lay.scalar_rows,
-                s_thr,
-                lay.triple_rows,
-                t_thr,
-                nis_rows=lay.n_meas if lay.with_prior else None,
-                thr_min=None if self._streaking else lay.thr_min,
-            )
-        rej = self._no_rejects
-        if res.rejected_blocks or self._streaking:
-            rej = np.zeros(len(self.layout), bool)
-            if res.rejected_blocks:
-                rej[lay.block_ids[list(res.rejected_blocks)]] = True
-            seen = np.zeros(len(self.layout), bool)
-            seen[lay.block_ids] = True
-            streak[rej] += 1
-            streak[seen & ~rej] = 0
-            self._streaking = bool(streak.any())
-        xs = kf.x[:, 0]
-        clamp_to_limits(xs, self.arm.lower, self.arm.upper)
-        nis = res.nis if res.dof else float("nan")
-        return StepResult(xs, res.innovation, idx[: lay.n_meas], nis, res.dof, rej)
 
 
 def measurement_masks(meas: Measurements, tracker: EkfTracker | None = None) -> np.ndarray:
@@ -306,8 +102,11 @@ def run_ekf(
     naive: bool = False,
     progress: bool = False,
     on_step: Callable[[int, np.ndarray], None] | None = None,
+    ole_radius_m: dict[str, float] | None = None,
+    smooth_lag_steps: int | None = None,
+    smooth_batch: int = 1,
 ) -> FilterRun:
-    """Run the EKF forward over calibrated measurements.
+    """Run the EKF forward over calibrated measurements (:class:`EkfTracker`, step by step).
 
     Args:
         meas: calibrated measurements on a uniform grid.
@@ -318,6 +117,11 @@ def run_ekf(
             predict and update (the reference implementation the fast path is timed against).
         progress: show a tqdm progress bar.
         on_step: called after each step with (index, posterior state).
+        ole_radius_m: the OLE joint radii of the subject's calibration [m] (nominal if None).
+        smooth_lag_steps: also smooth as the pass goes, in bounded memory
+            (:class:`~olearm.estimation.lag_window.LagWindow` with this lag and
+            ``smooth_batch``): the result's ``x_smooth``/``sd_smooth``.
+        smooth_batch: steps handed back per backward sweep of the smoother.
 
     Returns:
         The per-step results.
@@ -333,58 +137,85 @@ def run_ekf(
     tol = 1e-6 * dt + 8 * np.finfo(float).eps * float(np.max(np.abs(t)))  # epoch clocks too
     if dt <= 0 or np.any(np.abs(dts - dt) > tol):
         raise OlearmError("measurements must be on a uniform time grid (use Recording.aligned)")
-    tracker = EkfTracker(arm, cfg, dt, naive=naive)
+    tracker = EkfTracker(arm, cfg, dt, naive=naive, ole_radius_m=ole_radius_m)
     layout, nx = tracker.layout, tracker.fm.nx
     Z, readable = meas.stacked(layout)
     plausible = tracker.plausible(Z)
-    masks = readable & plausible
-    usable = np.asarray(masks.any(axis=1), bool)
+    saturated = meas.channel_saturated(layout)
+    present = np.ascontiguousarray(meas.present)
+    usable = np.asarray((readable & plausible).any(axis=1), bool)
     first = int(np.argmax(usable)) if usable.any() else 0
-    tracker.start(Z[first], masks[first])
     X = np.empty((n, nx))
     SD = np.empty((n, nx))
     innov = np.full((n, layout.n_rows), np.nan)
     nis = np.full(n, np.nan)
     dof = np.zeros(n, np.int64)
     rejected = np.zeros((n, len(layout)), bool)
+    flags = np.zeros((n, len(layout)), np.uint8)
+    step_flags = np.zeros(n, np.uint8)
     if keep_covariances:
         Xp = np.empty((n, nx))
         Pp = np.empty((n, nx, nx))
         Pu = np.empty((n, nx, nx))
     sat_skipped = np.sum(meas.present & meas.accel_saturated, axis=0).astype(np.int64)
     implausible = np.sum(readable & ~plausible, axis=0)[layout.kind_indices("ole")].astype(np.int64)
+    tracker.start(Z[first], (readable & plausible)[first])
     kf = tracker.kf
-    restarted = np.zeros(n, bool)
-    restart_steps = tracker.restart_steps
-    silent = 0
-    usable_at = [bool(u) for u in usable]
+    window: LagWindow[int] | None = None
+    if smooth_lag_steps is not None:
+        arm_lo, arm_hi = arm.lower, arm.upper
+        window = LagWindow(
+            tracker.fm.F, smooth_lag_steps, arm_lo, arm_hi, F_rest=tracker.fm.F_rest,
+            batch=smooth_batch,
+        )  # fmt: skip
+        XS, SDS = np.empty((n, nx)), np.empty((n, nx))
     for i in tqdm(range(n), disable=not progress, desc="ekf", unit="step", leave=False):
-        ok = usable_at[i]
-        if i > first and ok and silent >= restart_steps:
-            tracker.start(Z[i], masks[i])
-            restarted[i] = True
-        elif i > first:
-            tracker.predict()
-        silent = 0 if ok else silent + 1
-        if keep_covariances:
-            Xp[i] = kf.x[:, 0]
-            Pp[i] = kf.P
-        res = tracker.update(Z[i], masks[i])
+        if i < first:  # nothing usable yet: the start state
+            X[i] = kf.x[:, 0]
+            SD[i] = kf.P.diagonal()
+            if keep_covariances:
+                Xp[i], Pp[i], Pu[i] = X[i], kf.P, kf.P
+            continue
+        res = tracker.step(Z[i], readable[i], plausible[i], saturated[i], present[i])
         rejected[i] = res.rejected
+        flags[i] = res.flags
+        step_flags[i] = res.step_flags
         innov[i, res.rows] = res.innovation[: res.rows.size]
         dof[i] = res.dof
         nis[i] = res.nis
         X[i] = res.x
         SD[i] = kf.P.diagonal()
         if keep_covariances:
+            Xp[i] = tracker.x_prior
+            Pp[i] = tracker.P_prior
             Pu[i] = kf.P
+        if window is not None:
+            restart = bool(res.step_flags & _RESTARTED) and i > first
+            rest = bool(res.step_flags & _REST)
+            for k, xs, Ps in window.push(
+                tracker.x_prior, tracker.P_prior, res.x, kf.P, i, restart, rest
+            ):
+                XS[k], SDS[k] = xs, Ps.diagonal()
         if on_step is not None:
             on_step(i, res.x)
     np.sqrt(SD, out=SD)
+    if window is not None:
+        for k, xs, Ps in window.drain():
+            XS[k], SDS[k] = xs, Ps.diagonal()
+        XS[:first], SDS[:first] = X[:first], np.square(SD[:first])
+        np.sqrt(np.clip(SDS, 0.0, None), out=SDS)
+    restarted = (step_flags & STEP_FLAGS["restarted"]) != 0
+    restarted[first] = False  # the start is not a restart
     run = FilterRun(
         t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible, restarted, layout
     )
+    run.flags, run.step_flags = flags, step_flags
+    run.rest = (step_flags & STEP_FLAGS["rest"]) != 0
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F
+        run.F_rest = tracker.fm.F_rest
+    if window is not None:
+        run.x_smooth, run.sd_smooth = XS, SDS
     run.info = {"dt": dt, "first_step": float(first)}
+    run.slip_sd = tracker.fm.slip_sd
     return run

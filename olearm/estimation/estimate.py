@@ -10,7 +10,7 @@ import numpy as np
 
 from olearm._files import atomic_write_text
 from olearm.errors import FormatError, OlearmError, ShapeError, UnknownNameError
-from olearm.estimation.angles import read_angles_csv, write_angles_csv
+from olearm.estimation.angles import FLAGS_PREFIX, read_angles_csv, write_angles_csv
 from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
 __all__ = ["Estimate"]
@@ -33,8 +33,13 @@ class Estimate:
             default OLE rad (3), accel m/s² (9); NaN if not applicable).
         rejected: channels rejected by the gate per step (n, len(layout)) (False if not
             applicable).
-        counts: summary counts (gated blocks per sensor, saturated samples, ...).
-        layout: the sensor channels behind ``innovation`` and ``rejected``.
+        counts: summary counts (gated blocks per sensor, saturated samples, steps per
+            fault flag and channel, rest steps, ...).
+        layout: the sensor channels behind ``innovation``, ``rejected`` and ``flags``.
+        flags: per-step, per-channel fault flags (n, len(layout)) uint8
+            (:data:`~olearm.estimation.health.FLAG_BITS`), or None where the method does
+            not monitor its sensors (the paper's).
+        rest: per step, whether the arm was at rest (n,) bool, or None (as ``flags``).
     """
 
     t: np.ndarray
@@ -49,6 +54,8 @@ class Estimate:
     rejected: np.ndarray = field(default_factory=lambda: np.zeros((0, len(DEFAULT_LAYOUT)), bool))
     counts: dict[str, int] = field(default_factory=dict)
     layout: ChannelLayout = field(default=DEFAULT_LAYOUT, repr=False)
+    flags: np.ndarray | None = None
+    rest: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t).shape[0]
@@ -65,6 +72,22 @@ class Estimate:
                 object.__setattr__(self, name, empty)
             elif a.shape != shape:
                 raise ShapeError(f"Estimate.{name}", str(shape), a.shape)
+        if (self.flags is None) != (self.rest is None):
+            raise OlearmError("Estimate: flags and rest come together (both or neither)")
+        if self.flags is not None and self.rest is not None:
+            if np.shape(self.flags) != (n, channels):
+                raise ShapeError("Estimate.flags", str((n, channels)), np.shape(self.flags))
+            if np.shape(self.rest) != (n,):
+                raise ShapeError("Estimate.rest", str((n,)), np.shape(self.rest))
+
+    def faults(self) -> list[str]:
+        """Per step, the flagged channels as text (``"ole_elbow:stuck+faulty;..."``, ``""``
+        where nothing is flagged; all ``""`` without flags)."""
+        from olearm.estimation.health import describe_flags
+
+        if self.flags is None:
+            return [""] * int(np.asarray(self.t).shape[0])
+        return describe_flags(self.flags, self.layout)
 
     @property
     def q_deg(self) -> np.ndarray:
@@ -93,17 +116,33 @@ class Estimate:
         return out
 
     def to_csv(self, path: str | Path) -> None:
-        """Write ``t,<joint>_deg...,<joint>_sd_deg...`` atomically
-        (:mod:`olearm.estimation.angles`)."""
-        write_angles_csv(path, self.t, self.joint_names, self.q, self.q_sd)
+        """Write ``t,<joint>_deg...,<joint>_sd_deg...`` (and ``rest,flags_<channel>...`` when
+        the method monitors its sensors) atomically (:mod:`olearm.estimation.angles`)."""
+        write_angles_csv(
+            path, self.t, self.joint_names, self.q, self.q_sd,
+            rest=self.rest, flags=self.flags, flag_channels=self.layout.names,
+        )  # fmt: skip
 
     def to_mot(self, path: str | Path, name: str = "olearm") -> None:
-        """Write an OpenSim motion (.mot) file, angles in degrees, atomically."""
+        """Write an OpenSim motion (.mot) file, angles in degrees, atomically; with the
+        ``rest`` and ``flags_<channel>`` columns of :meth:`to_csv` when there are flags
+        (OpenSim ignores columns that name no coordinate)."""
+        cols = [self.t[:, None], np.rad2deg(self.q)]
+        names = ["time", *self.joint_names]
+        if self.flags is not None and self.rest is not None:
+            cols += [self.rest[:, None].astype(float), self.flags.astype(float)]
+            names += ["rest", *(f"{FLAGS_PREFIX}{c}" for c in self.layout.names)]
+        data = np.hstack(cols)
         buf = io.StringIO()
-        buf.write(f"{name}\nversion=1\nnRows={self.t.size}\nnColumns={1 + len(self.joint_names)}\n")
+        buf.write(f"{name}\nversion=1\nnRows={self.t.size}\nnColumns={len(names)}\n")
         buf.write("inDegrees=yes\nendheader\n")
-        buf.write("\t".join(["time", *self.joint_names]) + "\n")
-        np.savetxt(buf, np.column_stack([self.t, np.rad2deg(self.q)]), delimiter="\t", fmt="%.6f")
+        buf.write("\t".join(names) + "\n")
+        nj = 1 + len(self.joint_names)
+        for row in data:
+            buf.write(
+                "\t".join([*(f"{v:.6f}" for v in row[:nj]), *(str(int(v)) for v in row[nj:])])
+            )
+            buf.write("\n")
         atomic_write_text(path, buf.getvalue())
 
     @classmethod
@@ -117,4 +156,21 @@ class Estimate:
         if table.t is None:
             raise FormatError("an estimate needs a 't' column [s]", source=table.source, line=1)
         q = table.q
-        return cls(table.t, q, table.q_sd, np.full_like(q, np.nan), table.joint_names, "file")
+        flags, rest = None, None
+        if table.flags is not None and table.rest is not None:
+            if table.flag_channels != DEFAULT_LAYOUT.names:
+                raise FormatError(
+                    f"flag columns for channels {list(table.flag_channels)}, expected "
+                    f"{list(DEFAULT_LAYOUT.names)}",
+                    source=table.source,
+                    line=1,
+                )
+            flags, rest = table.flags, table.rest
+        elif table.flags is not None or table.rest is not None:
+            raise FormatError(
+                "a 'rest' column needs the flag columns, and back", source=table.source, line=1
+            )
+        return cls(
+            table.t, q, table.q_sd, np.full_like(q, np.nan), table.joint_names, "file",
+            flags=flags, rest=rest,
+        )  # fmt: skip

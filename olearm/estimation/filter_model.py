@@ -1,6 +1,8 @@
-"""The EKF's state-space model: process, stacked measurement, row layouts.
+"""The EKF's state-space model: process (in motion and at rest), stacked measurement, row
+layouts.
 
-State (dim 3 nq + 12): ``[q, v, a, δ_upper_arm, δ_forearm, δ_hand, a_root]``. Joint angles, rates
+State (dim 3 nq + 15): ``[q, v, a, δ_upper_arm, δ_forearm, δ_hand, a_root, s_ole (3)]``.
+Joint angles, rates
 and accelerations follow a Singer model by default: the joint acceleration is a
 first-order Gauss-Markov process, so it cannot stay large for long, as in human movement.
 That matters: an accelerometer alone cannot tell tilt from acceleration, and a model that
@@ -13,6 +15,14 @@ consistent and quick when the skin wobbles. ``a_root`` [m/s², world frame] is t
 acceleration of the arm's root (thorax and shoulder girdle: the model's shoulder centre is
 fixed, a real one is not), a first-order Gauss-Markov process with SD ``root_accel_sd`` and
 time constant ``root_accel_tau_s``; every module feels it, rotated into its own frame.
+``s_j`` [rad] is OLE j's skin slip (the wire's attachment moving on the skin), a
+first-order Gauss-Markov process of SD ``ole_slip_sd_m`` / R_j (R_j the joint radius of the
+subject's calibration) and time constant ``ole_slip_tau_s``: coloured, so the smoothers do
+not average it away as if it were white.
+
+At rest (:mod:`olearm.estimation.rest`) the prediction uses ``F_rest`` and ``Q_rest``: the
+rates and accelerations go to zero, the angles follow a random walk of
+``rest_walk_rad_sqrt_s``, the other states as in motion.
 
 Stacked measurement z = [the sensor channels' rows | neutral-pose prior (nq)], the channels
 in :class:`~olearm.sensors.channels.ChannelLayout` order (by default OLE (3) | specific
@@ -22,114 +32,20 @@ force (9)); each kind's h(x) and H(x) are :mod:`olearm.sensors.measurement` (a m
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
 
 import numpy as np
 from scipy.stats import chi2
 
 from olearm.arm.model import ArmModel
-from olearm.arm.spec import OLE_JOINTS
-from olearm.errors import OlearmError, UnknownNameError
+from olearm.calibration.model import NOMINAL_OLE_RADIUS_M
+from olearm.errors import OlearmError
+from olearm.estimation.config import EkfConfig
 from olearm.estimation.kalman import constant_acceleration, singer
 from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 from olearm.sensors.measurement import AccelMeasurement, OleMeasurement, measurement_models
 
-__all__ = ["PROCESS_MODELS", "EkfConfig", "FilterModel", "Layout"]
-
-
-PROCESS_MODELS = ("singer", "white_jerk")
-"""Process models of the joint motion (see :class:`EkfConfig`)."""
-
-
-@dataclass(frozen=True)
-class EkfConfig:
-    """Tuning of the EKF (SI units).
-
-    Attributes:
-        process: "singer" (joint acceleration a Gauss-Markov process: bounded, as in
-            human movement) or "white_jerk" (triple integrator driven by white jerk).
-        accel_sd_joint: Singer model: stationary SD of joint acceleration [rad/s²].
-        accel_tau_s: Singer model: correlation time of joint acceleration [s].
-        jerk_psd: white-jerk model: PSD per joint [rad²/s⁵] (scalar or (nq,)).
-        ole_sd_rad: OLE angle noise SD [rad] (scalar or one per OLE joint).
-        accel_sd: specific-force white-noise SD per axis [m/s²].
-        sta_sd_deg: SD of the modules' soft-tissue rotation per axis [deg] (0: not
-            modelled).
-        sta_tau_s: its correlation time [s].
-        root_accel_sd: SD of the root's linear acceleration per world axis [m/s²] (0: not
-            modelled).
-        root_accel_tau_s: its correlation time [s].
-        prior_sd_frac: neutral-pose prior SD as a fraction of each joint's half range.
-        prior_window_s: the prior's information is spread over this time [s].
-        prior_every: the prior rows join the update every this many steps (their
-            weight scaled to match), so most updates are smaller.
-        gate_prob: false-alarm probability of the innovation gate per block.
-        max_rejects: after this many consecutive rejections a block is let through.
-        init_sd_q: initial angle SD [rad] (after the static initial fit).
-        init_sd_v: initial rate SD [rad/s].
-        init_sd_a: initial acceleration SD [rad/s²].
-        fixed_lag_s: lag of the "fixed_lag" method [s]: each estimate uses the data up to
-            this much later.
-        restart_after_s: after this long without a usable sample the next one restarts the
-            filter by the static fit of its start [s] (inf: never); across a restart the
-            smoothers pass no information.
-    """
-
-    process: str = "singer"
-    accel_sd_joint: float | tuple[float, ...] = 5.0
-    accel_tau_s: float = 0.1
-    jerk_psd: float | tuple[float, ...] = 100.0
-    ole_sd_rad: float | tuple[float, float, float] = float(np.deg2rad(0.8))
-    accel_sd: float = 0.3
-    sta_sd_deg: float = 2.0
-    sta_tau_s: float = 0.1
-    root_accel_sd: float = 0.3
-    root_accel_tau_s: float = 0.2
-    prior_sd_frac: float = 1.0
-    prior_window_s: float = 1.0
-    prior_every: int = 10
-    gate_prob: float = 1e-4
-    max_rejects: int = 10
-    init_sd_q: float = float(np.deg2rad(10.0))
-    init_sd_v: float = 0.5
-    init_sd_a: float = 5.0
-    fixed_lag_s: float = 0.1
-    restart_after_s: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.process not in PROCESS_MODELS:
-            raise UnknownNameError("process model", self.process, list(PROCESS_MODELS))
-        for name in ("accel_sd_joint", "jerk_psd", "ole_sd_rad", "accel_sd", "accel_tau_s",
-                     "sta_tau_s", "root_accel_tau_s", "prior_sd_frac", "prior_window_s",
-                     "init_sd_q", "init_sd_v", "init_sd_a"):  # fmt: skip
-            _check_values(name, getattr(self, name), zero_ok=False)
-        for name in ("sta_sd_deg", "root_accel_sd", "fixed_lag_s"):
-            _check_values(name, getattr(self, name), zero_ok=True)
-        if np.size(self.ole_sd_rad) not in (1, len(OLE_JOINTS)):
-            raise OlearmError(
-                f"ole_sd_rad must be one value or {len(OLE_JOINTS)}, got {np.size(self.ole_sd_rad)}"
-            )
-        if self.restart_after_s != np.inf:
-            _check_values("restart_after_s", self.restart_after_s, zero_ok=False)
-        for name in ("prior_every", "max_rejects"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise OlearmError(f"EkfConfig.{name} must be an integer >= 1, got {v!r}")
-        if not 0.0 < self.gate_prob < 1.0:  # also refuses NaN
-            raise OlearmError(
-                f"EkfConfig.gate_prob must be a probability in (0, 1), got {self.gate_prob!r}"
-            )
-
-
-def _check_values(name: str, value: object, zero_ok: bool) -> None:
-    try:
-        a = np.asarray(value, float)
-    except (TypeError, ValueError):
-        raise OlearmError(f"EkfConfig.{name} must be a number, got {value!r}") from None
-    ok = np.isfinite(a) & ((a >= 0) if zero_ok else (a > 0))
-    if a.ndim > 1 or a.size == 0 or not ok.all():
-        bound = ">= 0" if zero_ok else "> 0"
-        raise OlearmError(f"EkfConfig.{name} must be finite and {bound}, got {value!r}")
+__all__ = ["FilterModel", "Layout"]
 
 
 class FilterModel:
@@ -155,13 +71,22 @@ class FilterModel:
     """
 
     def __init__(
-        self, arm: ArmModel, cfg: EkfConfig, dt: float, layout: ChannelLayout = DEFAULT_LAYOUT
+        self,
+        arm: ArmModel,
+        cfg: EkfConfig,
+        dt: float,
+        layout: ChannelLayout = DEFAULT_LAYOUT,
+        ole_radius_m: Mapping[str, float] | None = None,
     ) -> None:
         nq = arm.nq
         self.nq = nq
+        self.dt = dt
         self.layout = layout
         self.models = measurement_models(
-            arm, layout, {"ole": np.asarray(cfg.ole_sd_rad, float), "accel": cfg.accel_sd}
+            arm,
+            layout,
+            {"ole": np.asarray(cfg.ole_sd_rad, float), "accel": cfg.accel_sd},
+            ole_slip=cfg.ole_slip_sd_m > 0,
         )
         self.n_sensor = layout.n_rows
         self.nx = 3 * nq + sum(m.n_aux for m in self.models)
@@ -170,6 +95,7 @@ class FilterModel:
         if acc is None:
             raise OlearmError("the arm EKF needs accelerometer channels")
         self.ole_idx = ole.joint_idx if ole is not None else np.zeros(0, np.int64)
+        self.i_slip = ole.i_slip if ole is not None else slice(0, 0)
         self.ole_rows = layout.kind_rows("ole")
         self.accel_rows = layout.kind_rows("accel")
         self.sm = acc.sm
@@ -198,6 +124,14 @@ class FilterModel:
         phi_r = np.exp(-dt / cfg.root_accel_tau_s) if cfg.root_accel_sd > 0 else 0.0
         self.F[self.i_root, self.i_root] = phi_r * np.eye(3)
         self.Q[self.i_root, self.i_root] = max(root_var * (1 - phi_r**2), tiny) * np.eye(3)
+        self.slip_sd = self._slip_sd(cfg, ole, ole_radius_m)
+        n_slip = self.slip_sd.size
+        if n_slip:
+            phs = np.exp(-dt / cfg.ole_slip_tau_s)
+            ii = np.arange(self.i_slip.start, self.i_slip.stop)
+            self.F[ii, ii] = phs
+            self.Q[ii, ii] = np.maximum(self.slip_sd**2 * (1 - phs**2), tiny)
+        self.F_rest, self.Q_rest = self._rest_process(cfg, dt)
         m = self.n_sensor + nq
         self.H0 = np.zeros((m, self.nx))
         for model in self.models:
@@ -217,8 +151,37 @@ class FilterModel:
                 np.full(nq, cfg.init_sd_a**2),
                 np.full(n_sta, max(sta_var, 1e-12)),
                 np.full(3, max(root_var, 1e-12)),
+                np.maximum(self.slip_sd**2, 1e-12),
             ]
         )
+
+    @staticmethod
+    def _slip_sd(
+        cfg: EkfConfig, ole: OleMeasurement | None, radius_m: Mapping[str, float] | None
+    ) -> np.ndarray:
+        """The slip states' SD [rad], one per OLE channel (none without slip)."""
+        if ole is None or not ole.slip:
+            return np.zeros(0)
+        radius = []
+        for c in ole.channels:
+            r = NOMINAL_OLE_RADIUS_M[c.target] if radius_m is None else radius_m[c.target]
+            if not np.isfinite(r) or r <= 0:
+                raise OlearmError(f"the OLE radius of {c.target} must be > 0 m, got {r}")
+            radius.append(float(r))
+        return cfg.ole_slip_sd_m / np.array(radius)
+
+    def _rest_process(self, cfg: EkfConfig, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """F and Q at rest: q held (a random walk), v and a zero, the other states as moving."""
+        nq = self.nq
+        F, Q = self.F.copy(), self.Q.copy()
+        F[nq : 3 * nq, :] = 0.0
+        F[:nq, nq : 3 * nq] = 0.0
+        Q[: 3 * nq, : 3 * nq] = 0.0
+        ii = np.arange(nq)
+        Q[ii, ii] = max(cfg.rest_walk_rad_sqrt_s**2 * dt, 1e-12)
+        Q[nq + ii, nq + ii] = cfg.rest_rate_sd_rad_s**2
+        Q[2 * nq + ii, 2 * nq + ii] = cfg.rest_accel_sd_rad_s2**2
+        return F, Q
 
     def measure(self, x: np.ndarray, hx: np.ndarray, H: np.ndarray) -> None:
         """Fill hx (m,) and the state-dependent rows of H (m, nx) at state x (analytic)."""

@@ -53,7 +53,7 @@ def gate(
     scalar_thr: np.ndarray,
     triple_rows: np.ndarray,
     triple_thr: np.ndarray,
-) -> tuple[np.ndarray, list[int]]:
+) -> tuple[np.ndarray, list[int], np.ndarray]:
     """Mahalanobis gate of single-row and three-row blocks of an innovation.
 
     Args:
@@ -65,12 +65,15 @@ def gate(
         triple_thr: their thresholds (k3,).
 
     Returns:
-        Mask of rows kept (m,) and the rejected block numbers (scalar blocks first).
+        Mask of rows kept (m,), the rejected block numbers (scalar blocks first), and each
+        block's squared Mahalanobis distance in the same numbering.
     """
     keep = np.ones(y.size, bool)
     rejected: list[int] = []
+    d2_all = np.zeros(scalar_rows.size + triple_rows.shape[0])
     if scalar_rows.size:
         d2 = y[scalar_rows] ** 2 / S[scalar_rows, scalar_rows]
+        d2_all[: scalar_rows.size] = d2
         bad = d2 > scalar_thr
         if bad.any():
             keep[scalar_rows[bad]] = False
@@ -79,11 +82,12 @@ def gate(
         Sb = S[triple_rows[:, :, None], triple_rows[:, None, :]]
         yb = y[triple_rows]
         d2 = np.einsum("ki,ki->k", yb, np.linalg.solve(Sb, yb[:, :, None])[:, :, 0])
+        d2_all[scalar_rows.size :] = d2
         bad = d2 > triple_thr
         if bad.any():
             keep[triple_rows[bad].ravel()] = False
             rejected.extend((scalar_rows.size + np.flatnonzero(bad)).tolist())
-    return keep, rejected
+    return keep, rejected, d2_all
 
 
 def singer(n: int, dt: float, tau_s: float, accel_sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,6 +132,9 @@ class GateResult:
         nis: normalised innovation squared over the used rows (of the first nis_rows).
         dof: number of used rows that the NIS covers.
         innovation: innovation of every row of z (NaN for none), before rejection.
+        block_d2: each block's squared Mahalanobis distance (scalar blocks first), when the
+            gate had to look (the whole innovation over its smallest threshold), else None:
+            then every block passed.
     """
 
     used: np.ndarray
@@ -135,6 +142,7 @@ class GateResult:
     nis: float
     dof: int
     innovation: np.ndarray
+    block_d2: np.ndarray | None = None
 
 
 def _update(
@@ -175,10 +183,14 @@ class GatedEKF(ExtendedKalmanFilter):
         the first call and again whenever ``self.F`` is replaced."""
         F = self.F
         if self._csr is None or self._csr[0] is not F:
-            nz = F != 0
-            ptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
-            cols = np.nonzero(nz)[1].astype(np.int64)
-            self._csr = (F, ptr, cols, np.ascontiguousarray(F[nz], dtype=float))
+            cache = self.__dict__.setdefault("_csr_cache", {})
+            hit = cache.get(id(F))
+            if hit is None or hit[0] is not F:  # F's pattern, once per F (motion, rest)
+                nz = F != 0
+                ptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
+                cols = np.nonzero(nz)[1].astype(np.int64)
+                hit = cache[id(F)] = (F, ptr, cols, np.ascontiguousarray(F[nz], dtype=float))
+            self._csr = hit
         _, ptr, cols, vals = self._csr
         xn, Pn = sparse_predict(ptr, cols, vals, self.x[:, 0], self.P, self.Q)
         self.x = xn[:, None]
@@ -232,15 +244,16 @@ class GatedEKF(ExtendedKalmanFilter):
                 float(triple_thr.min()) if triple_thr.size else np.inf,
             )
         rejected: list[int] = []
+        d2 = None
         if total > thr_min:
             # a block's Mahalanobis distance never exceeds that of the whole vector, so
             # only then can a block fail its gate
-            keep, rejected = gate(y, S, scalar_rows, scalar_thr, triple_rows, triple_thr)
+            keep, rejected, d2 = gate(y, S, scalar_rows, scalar_thr, triple_rows, triple_thr)
         if rejected:
             used = np.flatnonzero(keep)
             if used.size == 0:
                 self.y = np.zeros((0, 1))
-                return GateResult(used, tuple(rejected), 0.0, 0, y)
+                return GateResult(used, tuple(rejected), 0.0, 0, y, d2)
             yu = y[used]
             dx, P_new, w, S = _update(P, H[used], R_diag[used], yu)
             total = float(w @ w)
@@ -257,4 +270,4 @@ class GatedEKF(ExtendedKalmanFilter):
         self.S, self.y = S, yu[:, None]
         self.x_post = self.x
         self.P_post = self.P
-        return GateResult(used, tuple(rejected), nis, m, y)
+        return GateResult(used, tuple(rejected), nis, m, y, d2)

@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["clamp_to_limits", "sparse_predict", "symmetric_update"]
+__all__ = [
+    "clamp_to_limits",
+    "schmidt_restore",
+    "sparse_predict",
+    "symmetric_update",
+    "weak_joints",
+]
 
 
 @njit(cache=True)
@@ -133,3 +139,34 @@ def sparse_predict(
         for j in range(i + 1, n):
             Pn[i, j] = Pn[j, i]
     return xn, Pn
+
+
+@njit(cache=True)
+def weak_joints(H_acc: np.ndarray, modules: np.ndarray, cand: np.ndarray, thr: float) -> np.ndarray:
+    """Which joints among ``cand`` the accelerometers in use barely see: the norm of their
+    column of H_acc over the rows of the modules in use (``modules``, one bool per module
+    of three rows) below ``thr`` [m/s² per rad]. Returns a bool mask over cand."""
+    out = np.zeros(cand.size, np.bool_)
+    for t in range(cand.size):
+        c = cand[t]
+        s = 0.0
+        for r in range(H_acc.shape[0]):
+            if modules[r // 3]:
+                s += H_acc[r, c] * H_acc[r, c]
+        out[t] = s < thr * thr
+    return out
+
+
+@njit(cache=True)
+def schmidt_restore(
+    x: np.ndarray, P: np.ndarray, x_before: np.ndarray, P_before: np.ndarray, idx: np.ndarray
+) -> None:
+    """Schmidt (consider) update of the states ``idx``, in place: their estimate and their own
+    covariance block go back to the prior's, their cross-covariances keep the update's. This
+    is exactly the Joseph-form covariance of the gain with those rows set to zero."""
+    for a in range(idx.size):
+        i = idx[a]
+        x[i] = x_before[i]
+        for b in range(idx.size):
+            j = idx[b]
+            P[i, j] = P_before[i, j]

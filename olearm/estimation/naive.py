@@ -32,7 +32,7 @@ def naive_update(
     y = z - hx(kf.x)[:, 0]
     R = np.diag(fm.R[idx])
     S = Hm @ kf.P @ Hm.T + R
-    keep, rejected = gate(y, S, lay.scalar_rows, s_thr, lay.triple_rows, t_thr)
+    keep, rejected, d2 = gate(y, S, lay.scalar_rows, s_thr, lay.triple_rows, t_thr)
     used = np.flatnonzero(keep)
     nis = 0.0
     if used.size:
@@ -45,4 +45,4 @@ def naive_update(
         um = used[used < lay.n_meas]
         if um.size:
             nis = float(y[um] @ np.linalg.solve(S[np.ix_(um, um)], y[um]))
-    return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y)
+    return GateResult(used, tuple(rejected), nis, int(np.count_nonzero(used < lay.n_meas)), y, d2)

@@ -11,12 +11,15 @@ from olearm.arm.model import ArmModel
 from olearm.arm.spec import SEGMENT_OF_SENSOR
 from olearm.calibration.model import Measurements
 from olearm.calibration.subject import SubjectCalibration
+from olearm.calibration.uncertainty import CalibrationUncertainty
 from olearm.errors import OlearmError, UnknownNameError
+from olearm.estimation.config import EkfConfig
 from olearm.estimation.ekf import FilterRun, run_ekf
 from olearm.estimation.estimate import Estimate
-from olearm.estimation.filter_model import EkfConfig
+from olearm.estimation.health import FLAG_BITS
+from olearm.estimation.lag_window import SMOOTHER_WINDOW_STEPS
 from olearm.estimation.methods import METHODS
-from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
+from olearm.estimation.uncertainty import ReportedSd
 from olearm.recording.model import Recording
 from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
@@ -31,13 +34,20 @@ were not."""
 
 
 def _counts(run: FilterRun, layout: ChannelLayout = DEFAULT_LAYOUT) -> dict[str, int]:
-    """gated_<channel>, saturated_<segment>, implausible_<OLE channel> and steps."""
+    """gated_<channel>, saturated_<segment>, implausible_<OLE channel>, <flag>_<channel> (steps
+    with that flag), rest_steps and steps."""
     rejected = run.rejected.sum(axis=0)
     c = {f"gated_{ch.name}": int(v) for ch, v in zip(layout.channels, rejected, strict=True)}
     for ch, v in zip(layout.of_kind("accel"), run.saturated_skipped, strict=True):
         c[f"saturated_{SEGMENT_OF_SENSOR[ch.target]}"] = int(v)
     for ch, v in zip(layout.of_kind("ole"), run.implausible_ole, strict=True):
         c[f"implausible_{ch.name}"] = int(v)
+    if run.flags.size:
+        for flag in ("faulty", "stuck", "jump", "dead"):
+            on = (run.flags & FLAG_BITS[flag]) != 0
+            for ch, v in zip(layout.channels, on.sum(axis=0), strict=True):
+                c[f"{flag}_{ch.name}"] = int(v)
+    c["rest_steps"] = int(np.count_nonzero(run.rest))
     c["steps"] = int(run.t.size)
     return c
 
@@ -48,10 +58,23 @@ def track_measurements(
     method: str = "ekf",
     config: EkfConfig | None = None,
     *,
+    calibration: SubjectCalibration | None = None,
     progress: bool = False,
     on_step: Callable[[int, np.ndarray], None] | None = None,
 ) -> Estimate:
-    """Track calibrated measurements (see :func:`track`)."""
+    """Track calibrated measurements (see :func:`track`).
+
+    Args:
+        meas: calibrated measurements on a uniform grid.
+        arm: the arm model.
+        method: as :func:`track`.
+        config: EKF tuning.
+        calibration: the calibration behind ``meas``: its OLE radii scale the skin slip,
+            its uncertainty joins the reported SDs (nominal radii and the typical
+            uncertainty if None).
+        progress: show a progress bar.
+        on_step: called after each filter step with (index, posterior state).
+    """
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
     nq = arm.nq
@@ -59,26 +82,28 @@ def track_measurements(
         from olearm.estimation.paper import paper_method
 
         return paper_method(meas, arm, progress=progress)
-    run = run_ekf(
-        meas,
-        arm,
-        config,
-        keep_covariances=method in ("smoother", "fixed_lag"),
-        naive=method == "ekf_naive",
-        progress=progress,
-        on_step=on_step,
-    )
-    x, sd = run.x, run.sd
+    cfg = config or EkfConfig()
+    radii = None if calibration is None else {j: s.radius_m for j, s in calibration.ole.items()}
+    trust = calibration.trust if calibration is not None else CalibrationUncertainty.typical()
+    lag: int | None = None
+    batch = 1
     if method == "smoother":
-        x, sd = rts_smooth(run, arm.lower, arm.upper)
+        lag = batch = SMOOTHER_WINDOW_STEPS
     elif method == "fixed_lag":
-        cfg = config or EkfConfig()
-        lag = round(cfg.fixed_lag_s / run.info["dt"])
-        x, sd = fixed_lag_smooth(run, lag, arm.lower, arm.upper)
+        lag = round(cfg.fixed_lag_s * _rate(meas))
+    run = run_ekf(
+        meas, arm, cfg, naive=method == "ekf_naive", progress=progress, on_step=on_step,
+        ole_radius_m=radii, smooth_lag_steps=lag, smooth_batch=batch,
+    )  # fmt: skip
+    x, sd = run.x, run.sd
+    if run.x_smooth is not None and run.sd_smooth is not None:
+        x, sd = run.x_smooth, run.sd_smooth
+    q = x[:, :nq].copy()
+    reported = ReportedSd.build(trust, method, cfg.model_mismatch_deg)
     return Estimate(
         t=run.t,
-        q=x[:, :nq].copy(),
-        q_sd=sd[:, :nq].copy(),
+        q=q,
+        q_sd=reported.joint_sd(q, sd[:, :nq]),
         qd=x[:, nq : 2 * nq].copy(),
         joint_names=arm.joint_names,
         method=method,
@@ -88,7 +113,16 @@ def track_measurements(
         rejected=run.rejected,
         counts=_counts(run, run.layout),
         layout=run.layout,
+        flags=run.flags,
+        rest=run.rest,
     )
+
+
+def _rate(meas: Measurements) -> float:
+    t = np.asarray(meas.t, float)
+    if t.size < 2 or not t[-1] > t[0]:
+        raise OlearmError("need at least two samples to track")
+    return float((t.size - 1) / (t[-1] - t[0]))
 
 
 def prepare(
@@ -153,6 +187,9 @@ def track(
     if method not in METHODS:
         raise UnknownNameError("method", method, list(METHODS))
     arm, meas, colliding = prepare(recording, arm, calibration)
-    est = track_measurements(meas, arm, method, config, progress=progress)
+    cal = calibration or SubjectCalibration.nominal(
+        side=recording.meta.side, device=recording.meta.device
+    )
+    est = track_measurements(meas, arm, method, config, calibration=cal, progress=progress)
     est.counts["colliding_replies"] = colliding
     return est

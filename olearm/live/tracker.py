@@ -19,12 +19,16 @@ import numpy as np
 from olearm.arm.model import ArmModel
 from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
-from olearm.estimation.ekf import EkfTracker
-from olearm.estimation.filter_model import EkfConfig
-from olearm.estimation.smoother import FixedLagWindow
+from olearm.estimation.config import EkfConfig
+from olearm.estimation.health import STEP_FLAGS
+from olearm.estimation.lag_window import FixedLagWindow
+from olearm.estimation.tracker import EkfTracker
+from olearm.estimation.uncertainty import ReportedSd
 from olearm.recording.model import LOCATIONS, NODES, AlignedSamples, DeviceConstants
 
 __all__ = ["LiveEstimate", "LiveTracker"]
+
+_Tag = tuple[int, int, float, np.ndarray, bool]  # cycle, nodes, last reply time, flags, rest
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,9 @@ class LiveEstimate:
         q_sd: their SDs [rad] (nq,).
         nodes: how many nodes answered in the cycle.
         latency_s: host time from the cycle's last reply to this estimate [s].
+        flags: the cycle's per-channel fault flags (n_channels,) uint8
+            (:data:`~olearm.estimation.health.FLAG_BITS`, channels as the tracker's layout).
+        rest: the arm was at rest in the cycle.
     """
 
     t: float
@@ -44,6 +51,8 @@ class LiveEstimate:
     q_sd: np.ndarray
     nodes: int
     latency_s: float
+    flags: np.ndarray
+    rest: bool = False
 
 
 class LiveTracker:
@@ -86,15 +95,26 @@ class LiveTracker:
         self.cal = calibration
         self.arm = arm or ArmModel.default(calibration.side, lengths=calibration.lengths)
         self.dt = 1.0 / rate_hz
-        self.tracker = EkfTracker(self.arm, config, self.dt)
+        cfg = config or EkfConfig()
+        radii = {j: s.radius_m for j, s in calibration.ole.items()}
+        self.tracker = EkfTracker(self.arm, cfg, self.dt, ole_radius_m=radii)
         self.tracker.warm_up()
-        self._no_z = np.full(self.tracker.layout.n_rows, np.nan)
-        self._no_mask = np.zeros(len(self.tracker.layout), bool)
+        layout = self.tracker.layout
+        self._no_z = np.full(layout.n_rows, np.nan)
+        self._no_mask = np.zeros(len(layout), bool)
+        self._no_nodes = np.zeros(len(NODES), bool)
+        self.flag_counts = np.zeros(len(layout), np.int64)
+        """Cycles with any flag, per channel (the tracker's layout)."""
         self.lag_steps = round(lag_s * rate_hz)
-        self._window: FixedLagWindow[tuple[int, int, float]] | None = None
+        method = "fixed_lag" if self.lag_steps else "ekf"
+        self.sd_model: ReportedSd | None = ReportedSd.build(
+            calibration.trust, method, cfg.model_mismatch_deg
+        )
+        self._window: FixedLagWindow[_Tag] | None = None
         if self.lag_steps:
+            fm = self.tracker.fm
             self._window = FixedLagWindow(
-                self.tracker.fm.F, self.lag_steps, self.arm.lower, self.arm.upper
+                fm.F, self.lag_steps, self.arm.lower, self.arm.upper, F_rest=fm.F_rest
             )
         self.device = device or DeviceConstants()
         self.clock = clock
@@ -110,7 +130,6 @@ class LiveTracker:
         self.cycles = 0
         self.late_dropped = 0
         self.restarts = 0
-        self._silent = 0
 
     def feed(
         self, t: float, node: int, encoder: int, xyz: tuple[int, int, int], seq: int | None = None
@@ -174,57 +193,67 @@ class LiveTracker:
             out += [self._estimate(tag, x, P) for tag, x, P in self._window.drain()]
         return out
 
-    def _estimate(self, tag: tuple[int, int, float], x: np.ndarray, P: np.ndarray) -> LiveEstimate:
-        k, nodes, last_t = tag
+    def _estimate(self, tag: _Tag, x: np.ndarray, P: np.ndarray) -> LiveEstimate:
+        k, nodes, last_t, flags, rest = tag
         nq = self.arm.nq
         t0 = self._t0 if self._t0 is not None else 0.0
+        sd = np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None))
+        if self.sd_model is not None:
+            sd = self.sd_model.joint_sd(x[None, :nq], sd[None])[0]
         return LiveEstimate(
             t=t0 + k * self.dt,
             q=x[:nq].copy(),
-            q_sd=np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None)),
+            q_sd=sd,
             nodes=nodes,
             latency_s=self.clock() - last_t if self.clock is not None else float("nan"),
+            flags=flags,
+            rest=rest,
         )
+
+    def _step(
+        self,
+        z: np.ndarray,
+        readable: np.ndarray,
+        plausible: np.ndarray,
+        saturated: np.ndarray,
+        present: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+        """One tracker step; (x_prior, P_prior, rest, restarted) for the lag window."""
+        tr = self.tracker
+        res = tr.step(z, readable, plausible, saturated, present)
+        restarted = bool(res.step_flags & STEP_FLAGS["restarted"]) and self.cycles > 0
+        self.restarts += restarted
+        self.flag_counts += res.flags != 0
+        return res.flags.copy(), tr.x_prior, bool(res.step_flags & STEP_FLAGS["rest"]), restarted
 
     def _finish(self, k: int) -> list[LiveEstimate]:
         replies = self._pending.pop(k)
-        z, mask = self._calibrated(replies)
+        z, readable, plausible, saturated, present = self._calibrated(replies)
         tr, win = self.tracker, self._window
-        shown: list[tuple[tuple[int, int, float], np.ndarray, np.ndarray]] = []
-        restart = False
-        if not tr.started:
-            tr.start(z, mask)
-        else:
-            for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline,
-                tr.predict()  # an update without sensor rows (the neutral prior when due)
-                x_prior, P_prior = tr.x.copy(), tr.P
-                tr.update(self._no_z, self._no_mask)
-                self._silent += 1
+        shown: list[tuple[_Tag, np.ndarray, np.ndarray]] = []
+        if tr.started:
+            for _ in range(k - self._last_done - 1):  # cycles nobody answered: as offline
+                nz = self._no_z
+                _, _, rest, _ = self._step(
+                    nz, self._no_mask, self._no_mask, self._no_mask, self._no_nodes
+                )
                 if win is not None:
-                    shown += win.push(x_prior, P_prior, tr.x, tr.P, None)
-            restart = bool(mask.any()) and self._silent >= tr.restart_steps
-            if restart:  # as offline: after a long silence, start afresh from this sample
-                tr.start(z, mask)
-                self.restarts += 1
-            else:
-                tr.predict()
-        self._silent = 0 if mask.any() else self._silent + 1
-        x_prior, P_prior = (tr.x.copy(), tr.P) if win is not None else (tr.x, tr.P)
-        res = tr.update(z, mask)
-        tag = (k, len(replies), max(v[0] for v in replies.values()))
+                    shown += win.push(tr.x_prior, tr.P_prior, tr.x, tr.P, None, False, rest)
+        flags, _, rest, restarted = self._step(z, readable, plausible, saturated, present)
+        tag = (k, len(replies), max(v[0] for v in replies.values()), flags, rest)
         self._last_done = k
         self.cycles += 1
         if win is None:
-            return [self._estimate(tag, res.x, tr.P)]
-        shown += win.push(x_prior, P_prior, res.x, tr.P, tag, restart)
+            return [self._estimate(tag, tr.x, tr.P)]
+        shown += win.push(tr.x_prior, tr.P_prior, tr.x, tr.P, tag, restarted, rest)
         return [self._estimate(*e) for e in shown]
 
     def _calibrated(
         self, replies: dict[int, tuple[float, int, tuple[int, int, int]]]
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One cycle's replies calibrated as offline (the same ``SubjectCalibration.apply``):
-        the stacked readings and the usable channels (replied, finite, not saturated,
-        plausible)."""
+        the stacked readings, and per channel whether readable (replied, finite, not
+        saturated), plausible and saturated, and which nodes replied."""
         present = np.zeros((1, len(NODES)), bool)
         enc = np.full((1, len(NODES)), np.nan)
         acc = np.full((1, len(NODES), 3), np.nan)
@@ -234,8 +263,15 @@ class LiveTracker:
                 present[0, col], enc[0, col], acc[0, col] = True, counts, xyz
         al = AlignedSamples(np.zeros(1), present, enc, acc)
         meas = self.cal.apply(al, self.device, warn=False)
-        z, usable = meas.stacked(self.tracker.layout)
-        return z[0], usable[0] & self.tracker.plausible(z[0])
+        layout = self.tracker.layout
+        z, readable = meas.stacked(layout)
+        return (
+            z[0],
+            readable[0],
+            self.tracker.plausible(z[0]),
+            meas.channel_saturated(layout)[0],
+            np.ascontiguousarray(meas.present[0]),
+        )
 
     def feed_rows(
         self, rows: Iterable[tuple[float, str, int, int, int, int, int]]

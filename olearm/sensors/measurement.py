@@ -4,12 +4,16 @@ The estimator's state starts ``[q, v, a]`` (joint angles [rad], rates [rad/s],
 accelerations [rad/s²], nq each), then the states the channel kinds add (:attr:`n_aux`).
 Each model fills its channels' rows of the stacked h and H in place:
 
-* :class:`OleMeasurement`: an OLE reads its joint's angle, ``h = q_j`` (a constant H).
+* :class:`OleMeasurement`: an OLE reads its joint's angle, ``h = q_j`` (a constant H), and
+  with ``slip`` its skin's slip too, ``h = q_j + s_j``: one state per OLE (s_j [rad]), whose
+  process the filter sets (a first-order Gauss-Markov; the simulator's slip is band-limited,
+  so a white-noise model would let a smoother average an error that does not average).
 * :class:`AccelMeasurement`: a module reads the specific force in its frame, turned by its
   soft-tissue rotation δ_k: ``h_k = exp(-[δ_k]) f_k ~ f_k - δ_k x f_k`` with
   ``f_k = a_k + ω x v - Rᵀ(g - a_root)`` (:class:`~olearm.sensors.specific_force.SensorModel`).
   It adds 3 states per module (δ_k [rad]) and 3 shared ones (the root's linear acceleration
-  a_root [m/s², world]), right after ``[q, v, a]``, in that order.
+  a_root [m/s², world]), right after ``[q, v, a]``, in that order (its compiled Jacobian
+  kernel writes those columns); the other kinds' states follow.
 
 :func:`measurement_models` builds the models of a :class:`~olearm.sensors.channels.ChannelLayout`
 with the noise SDs the estimator chose; a new channel kind is a new class here plus its
@@ -74,24 +78,42 @@ class ChannelModel:
 
 
 class OleMeasurement(ChannelModel):
-    """OLE channels: each reads its joint's angle [rad]."""
+    """OLE channels: each reads its joint's angle [rad], plus its skin slip with ``slip``."""
 
     kind = "ole"
 
     def __init__(
-        self, arm: ArmModel, channels: tuple[Channel, ...], rows: slice, noise_sd: np.ndarray
+        self,
+        arm: ArmModel,
+        channels: tuple[Channel, ...],
+        rows: slice,
+        noise_sd: np.ndarray,
+        slip: bool = False,
     ) -> None:
         super().__init__(channels, rows, noise_sd)
         self.joint_idx = np.array([arm.joint_index(c.target) for c in channels], np.int64)
+        self.slip = slip
+        self.n_aux = len(channels) if slip else 0
+
+    @property
+    def i_slip(self) -> slice:
+        """The slip states s_j in x (empty without slip)."""
+        return self.aux
 
     def set_constant_jacobian(self, H_rows: np.ndarray) -> None:
-        H_rows[np.arange(self.joint_idx.size), self.joint_idx] = 1.0
+        rows = np.arange(self.joint_idx.size)
+        H_rows[rows, self.joint_idx] = 1.0
+        if self.slip:
+            H_rows[rows, np.arange(self.aux.start, self.aux.stop)] = 1.0
 
     def fill(self, x: np.ndarray, nq: int, h_rows: np.ndarray, H_rows: np.ndarray) -> None:
         h_rows[:] = x[self.joint_idx]
+        if self.slip:
+            h_rows += x[self.aux]
 
     def predict(self, x: np.ndarray, nq: int) -> np.ndarray:
-        return np.asarray(x[self.joint_idx])
+        q = np.asarray(x[self.joint_idx], float)
+        return q + x[self.aux] if self.slip else q
 
 
 class AccelMeasurement(ChannelModel):
@@ -144,6 +166,8 @@ def measurement_models(
     arm: ArmModel,
     layout: ChannelLayout,
     noise_sd: Mapping[str, float | np.ndarray | tuple[float, ...]],
+    *,
+    ole_slip: bool = False,
 ) -> list[ChannelModel]:
     """The measurement model of each channel kind of a layout, their added states placed.
 
@@ -151,26 +175,28 @@ def measurement_models(
         arm: the arm model.
         layout: the channels.
         noise_sd: kind -> white-noise SD of its rows (one value, or one per row).
+        ole_slip: give each OLE a skin-slip state.
 
     Returns:
-        One model per kind, in row order; their :attr:`~ChannelModel.aux` slices follow
-        ``[q, v, a]`` in the same order.
+        One model per kind, in row order. Their :attr:`~ChannelModel.aux` slices follow
+        ``[q, v, a]``: the accelerometers' first (their kernel writes those columns), then
+        the other kinds' in row order.
 
     Raises:
-        OlearmError: a kind without a noise SD, or an accelerometer model after another kind
-            that adds states (its Jacobian kernel needs its states right after ``[q, v, a]``).
+        OlearmError: a kind without a noise SD.
     """
     models: list[ChannelModel] = []
-    start = 3 * arm.nq
     for kind in layout.kinds:
         if kind not in noise_sd:
             raise OlearmError(f"no noise SD for the {kind!r} channels")
-        model = _KINDS[kind](
-            arm, layout.of_kind(kind), layout.kind_rows(kind), np.asarray(noise_sd[kind])
-        )
-        if isinstance(model, AccelMeasurement) and start != 3 * arm.nq:
-            raise OlearmError("the accelerometer states must follow [q, v, a]")
+        sd = np.asarray(noise_sd[kind])
+        chans, rows = layout.of_kind(kind), layout.kind_rows(kind)
+        if kind == "ole":
+            models.append(OleMeasurement(arm, chans, rows, sd, slip=ole_slip))
+        else:
+            models.append(_KINDS[kind](arm, chans, rows, sd))
+    start = 3 * arm.nq
+    for model in sorted(models, key=lambda m: not isinstance(m, AccelMeasurement)):
         model.aux = slice(start, start + model.n_aux)
         start += model.n_aux
-        models.append(model)
     return models

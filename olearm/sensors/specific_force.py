@@ -206,7 +206,7 @@ class SensorModel:
         H_out[:, : 3 * nq] = (Hk - Dm @ Hk).reshape(3 * nf, 3 * nq)
         rows, cols = _delta_block_index(nf, 3 * nq)
         H_out[rows, cols] = _batched_skew(f).ravel()
-        H_out[:, 3 * nq + 3 * nf :] = (Rt - Dm @ Rt).reshape(3 * nf, 3)
+        H_out[:, 3 * nq + 3 * nf : 3 * nq + 3 * nf + 3] = (Rt - Dm @ Rt).reshape(3 * nf, 3)
 
     def specific_force_jacobian_fd(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray, eps: float = 1e-6

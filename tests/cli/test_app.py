@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from olearm.cli.app import main
+from olearm.sensors.channels import DEFAULT_LAYOUT
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -55,10 +56,12 @@ def test_simulate_track_and_exports(tmp_path: Path, capsys: pytest.CaptureFixtur
     mot = tmp_path / "angles.mot"
     assert main(["track", str(rec), "-o", str(out), "--mot", str(mot), "--quiet"]) == 0
     head = out.read_text().splitlines()[0].split(",")
-    assert (
-        head[0] == "t" and head[1] == "shoulder_plane_deg" and head[-1] == "wrist_deviation_sd_deg"
-    )
-    assert "endheader" in mot.read_text()
+    assert head[:2] == ["t", "shoulder_plane_deg"] and "wrist_deviation_sd_deg" in head
+    assert head[head.index("rest") :] == ["rest"] + [f"flags_{c}" for c in DEFAULT_LAYOUT.names]
+    mot_lines = mot.read_text().splitlines()
+    assert "endheader" in mot_lines
+    mot_head = mot_lines[mot_lines.index("endheader") + 1].split("\t")
+    assert mot_head[-len(DEFAULT_LAYOUT.names) - 1 :] == head[head.index("rest") :]
     lagged = tmp_path / "lagged.csv"
     assert main(["track", str(rec), "-o", str(lagged), "--method", "fixed_lag", "--quiet"]) == 0
     assert lagged.read_text().splitlines()[0].split(",") == head

@@ -13,6 +13,7 @@ from olearm import OlearmError, UnknownNameError
 from olearm.arm.model import ArmModel
 from olearm.estimation import EkfConfig, run_ekf, track, track_measurements
 from olearm.estimation.filter_model import FilterModel
+from olearm.estimation.health import FLAG_BITS
 from olearm.estimation.kalman import GatedEKF
 from olearm.estimation.kernels import clamp_to_limits
 from olearm.recording.model import Recording, RecordingMeta
@@ -63,13 +64,14 @@ def test_compiled_measurement_kernel_equals_numpy_and_finite_differences() -> No
                 rng.normal(0, 10, 7),
                 rng.normal(0, 0.05, 9),
                 rng.normal(0, 1.0, 3),
+                rng.normal(0, 0.01, 3),  # the OLE slip states
             ]
         )
-        assert fm.nx == x.size == 33
-        h1, H1 = np.empty(9), np.zeros((9, 33))
-        h2, H2 = np.empty(9), np.zeros((9, 33))
-        fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:30], x[30:], h1, H1)
-        fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:30], x[30:], h2, H2)
+        assert fm.nx == x.size == 36
+        h1, H1 = np.empty(9), np.zeros((9, 36))
+        h2, H2 = np.empty(9), np.zeros((9, 36))
+        fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:30], x[30:33], h1, H1)
+        fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:30], x[30:33], h2, H2)
         np.testing.assert_allclose(h1, h2, atol=1e-12)
         np.testing.assert_allclose(H1, H2, atol=1e-12)
         np.testing.assert_allclose(H1, fm.jacobian_fd(x)[3:12], atol=1e-7)
@@ -208,6 +210,8 @@ def test_nis_within_chi_square_band() -> None:
         root_accel_sd=0.0,  # the simulated shoulder does not move
         accel_sd_joint=2.0,
         accel_tau_s=0.5,
+        ole_slip_sd_m=0.0,  # the simulated OLE error is white here
+        rest_detect=False,  # a rest model is not the truth of this motion
     )
     run = run_ekf(cal.apply(sim.recording), arm, cfg)
     ok = np.isfinite(run.nis)
@@ -251,9 +255,14 @@ def test_outliers_are_gated_and_counted() -> None:
     bad = dataclasses.replace(meas, f_sensor=f, ole_angle=ole)
     est = track_measurements(bad, arm, "ekf")
     clean = track_measurements(meas, arm, "ekf")
-    assert est.counts["gated_accel_forearm"] >= 15
-    assert est.counts["gated_ole_wrist"] >= 5
-    assert np.all(est.rejected[hit, 4])
+    assert est.flags is not None
+    # a 2.5 g step in 10 ms is no arm's: left out as a jump before the gate sees it
+    assert np.all(est.flags[hit, 4] & FLAG_BITS["jump"])
+    assert est.counts["jump_accel_forearm"] >= 15
+    assert not np.any(est.rejected[hit, 4] & (est.flags[hit, 4] == 0))
+    assert est.counts["gated_ole_wrist"] + est.counts["jump_ole_wrist"] >= 5
+    assert np.all(est.flags[hit[:5], 2] != 0)
+    assert np.count_nonzero(clean.flags[:, 4] & FLAG_BITS["jump"]) == 0
     assert (
         _rmse_deg(est.q, sim.truth.traj.q).mean()
         < _rmse_deg(clean.q, sim.truth.traj.q).mean() + 0.3
@@ -308,8 +317,9 @@ def test_smoother_beats_filter_and_naive_equals_fast() -> None:
     cal = sim.truth.calibration
     arm = ArmModel.default(lengths=cal.lengths)
     meas = cal.apply(sim.recording)
-    ekf = track_measurements(meas, arm, "ekf")
-    smo = track_measurements(meas, arm, "smoother")
+    bare = EkfConfig(model_mismatch_deg={})  # and the true calibration: the filter's own SDs
+    ekf = track_measurements(meas, arm, "ekf", bare, calibration=cal)
+    smo = track_measurements(meas, arm, "smoother", bare, calibration=cal)
     assert _rmse_deg(smo.q, sim.truth.traj.q).mean() < _rmse_deg(ekf.q, sim.truth.traj.q).mean()
     assert np.all(smo.q_sd[:-1] <= ekf.q_sd[:-1] + 1e-12)
     short = dataclasses.replace(
@@ -434,8 +444,10 @@ def test_fixed_lag_smoother_between_filter_and_full_smoother() -> None:
         for m in ("ekf", "fixed_lag", "smoother")
     }
     assert rmse["smoother"] < rmse["fixed_lag"] < rmse["ekf"], rmse
-    lagged = track_measurements(meas, arm, "fixed_lag", EkfConfig(fixed_lag_s=0.05))
-    assert lagged.method == "fixed_lag" and np.all(lagged.q_sd <= run.sd[:, :7] + 1e-12)
+    bare = EkfConfig(fixed_lag_s=0.05, model_mismatch_deg={})
+    lagged = track_measurements(meas, arm, "fixed_lag", bare, calibration=cal)
+    forward = run_ekf(meas, arm, ole_radius_m={j: s.radius_m for j, s in cal.ole.items()})
+    assert lagged.method == "fixed_lag" and np.all(lagged.q_sd <= forward.sd[:, :7] + 1e-12)
     with pytest.raises(OlearmError, match="fixed_lag_s"):
         track_measurements(meas, arm, "fixed_lag", EkfConfig(fixed_lag_s=-1.0))
     with pytest.raises(OlearmError, match="lag_steps"):

@@ -11,11 +11,16 @@ from olearm import OlearmError
 from olearm.arm.model import ArmModel
 from olearm.estimation.ekf import run_ekf
 from olearm.estimation.smoother import fixed_lag_smooth
+from olearm.estimation.uncertainty import ReportedSd
 from olearm.live.run import run_live
 from olearm.live.tracker import LiveTracker
 from olearm.recording.files import read_recording
 from olearm.simulation.synth import simulate_trajectory
 from olearm.simulation.trajectory import paper_protocol
+
+
+def _radii(cal):  # type: ignore[no-untyped-def]
+    return {j: s.radius_m for j, s in cal.ole.items()}
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +46,7 @@ def test_live_tracker_equals_offline_filter(sim, gap: tuple[int, int]) -> None: 
     ests = live.feed_rows(rows) + live.flush()
     meas = cal.apply(sim.recording)
     meas.present[gap[0] : gap[1]] = False
-    offline = run_ekf(meas, arm)
+    offline = run_ekf(meas, arm, ole_radius_m=_radii(cal))
     keep = (np.arange(offline.t.size) < gap[0]) | (np.arange(offline.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     q_live = np.array([e.q for e in ests])
@@ -73,12 +78,14 @@ def test_live_fixed_lag_equals_offline_fixed_lag(sim, gap: tuple[int, int]) -> N
     ests += live.feed_rows(rows[2000:]) + live.flush()
     meas = cal.apply(sim.recording)
     meas.present[gap[0] : gap[1]] = False
-    run = run_ekf(meas, arm, keep_covariances=True)
+    run = run_ekf(meas, arm, keep_covariances=True, ole_radius_m=_radii(cal))
     x_lag, sd_lag = fixed_lag_smooth(run, 10, arm.lower, arm.upper)
     keep = (np.arange(run.t.size) < gap[0]) | (np.arange(run.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     np.testing.assert_allclose([e.q for e in ests], x_lag[keep, :7], atol=1e-9)
-    np.testing.assert_allclose([e.q_sd for e in ests], sd_lag[keep, :7], rtol=1e-6)
+    reported = ReportedSd.build(cal.trust, "fixed_lag").joint_sd(x_lag[:, :7], sd_lag[:, :7])
+    np.testing.assert_allclose([e.q_sd for e in ests], reported[keep], rtol=1e-6)
+    assert np.all(reported >= sd_lag[:, :7])
     np.testing.assert_allclose([e.t - ests[0].t for e in ests], run.t[keep] - run.t[0], atol=1e-9)
     with pytest.raises(OlearmError, match="lag_s"):
         LiveTracker(cal, rate, lag_s=-0.1)

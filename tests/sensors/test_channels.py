@@ -8,8 +8,9 @@ import pytest
 
 from olearm import OlearmError, UnknownNameError
 from olearm.arm import MODULES, ArmModel
-from olearm.estimation.ekf import EkfTracker
-from olearm.estimation.filter_model import EkfConfig, FilterModel
+from olearm.estimation.config import EkfConfig
+from olearm.estimation.filter_model import FilterModel
+from olearm.estimation.tracker import EkfTracker
 from olearm.sensors.channels import CHANNELS, DEFAULT_LAYOUT, Channel, ChannelLayout
 from olearm.simulation import simulate_protocol
 

@@ -1,0 +1,136 @@
+"""The reported joint SDs: the filter's covariance plus what the filter cannot see.
+
+The filter's covariance holds what its model says: sensor noise, the motion model, skin
+slip, what gravity cannot see and for how long. Three things it cannot hold are added to
+each joint's variance, in quadrature (:class:`ReportedSd`):
+
+* the calibration's errors (:class:`~olearm.calibration.uncertainty.CalibrationUncertainty`):
+  an OLE joint's offset SD σ₀ and gain SD σ_g give σ₀² + (σ_g q)²; a joint resolved by
+  gravity gets the mounting SD of the first module past it (a module turned by δ on its
+  segment turns the static solution of that joint by about δ);
+* the model's mismatch with a real arm (soft tissue, the joint model, the truth's own
+  limits), a floor per method and joint measured on real motion of the UE-ADL subjects,
+  leave-one-subject-out (:data:`MODEL_MISMATCH_FLOOR_DEG`; ``olearm bench`` fits and
+  reports it).
+
+None of these change the estimate; they change how far to trust it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from olearm.arm.spec import JOINT_NAMES, JOINTS, OLE_JOINTS, SEGMENT_END_JOINT, SENSOR_PLACEMENTS
+from olearm.calibration.uncertainty import CalibrationUncertainty
+from olearm.errors import OlearmError, UnknownNameError
+
+__all__ = ["MODEL_MISMATCH_FLOOR_DEG", "ReportedSd", "first_module_past"]
+
+MODEL_MISMATCH_FLOOR_DEG: dict[str, dict[str, float]] = {
+    "ekf": {
+        "shoulder_plane": 0.0,
+        "shoulder_elevation": 0.0,
+        "shoulder_rotation": 0.0,
+        "elbow_flexion": 0.29,
+        "forearm_pronation": 1.94,
+        "wrist_flexion": 0.13,
+        "wrist_deviation": 0.0,
+    },
+    "fixed_lag": {
+        "shoulder_plane": 0.0,
+        "shoulder_elevation": 0.0,
+        "shoulder_rotation": 0.0,
+        "elbow_flexion": 0.38,
+        "forearm_pronation": 1.63,
+        "wrist_flexion": 0.32,
+        "wrist_deviation": 0.0,
+    },
+    "smoother": {
+        "shoulder_plane": 0.04,
+        "shoulder_elevation": 0.0,
+        "shoulder_rotation": 0.0,
+        "elbow_flexion": 0.46,
+        "forearm_pronation": 1.43,
+        "wrist_flexion": 0.35,
+        "wrist_deviation": 0.40,
+    },
+}
+"""Per method and joint, the model-mismatch SD added to the reported SD [deg]: the smallest
+value that puts 92 % of the errors within ±2σ on real motion of the UE-ADL subjects
+(``olearm bench --only ue_adl_loso`` fits it on all six and reports how a fit on five
+does on the sixth)."""
+
+
+def first_module_past(joint: str) -> str:
+    """The sensor frame of the first module distal to (or at) a joint: the one whose
+    orientation resolves that joint when gravity does."""
+    k = JOINT_NAMES.index(joint)
+    best = min(
+        (SEGMENT_END_JOINT[sp.parent], sp.frame)
+        for sp in SENSOR_PLACEMENTS
+        if SEGMENT_END_JOINT[sp.parent] >= k
+    )
+    return best[1]
+
+
+@dataclass(frozen=True)
+class ReportedSd:
+    """What the reported SD of each joint adds to the filter's (module docstring).
+
+    Attributes:
+        offset_var: constant variance per joint [rad²] (nq,): OLE offsets, mountings.
+        gain_var: variance per joint proportional to the angle squared (nq,): OLE gains.
+        floor: model-mismatch SD per joint [rad] (nq,).
+    """
+
+    offset_var: np.ndarray
+    gain_var: np.ndarray
+    floor: np.ndarray
+
+    @classmethod
+    def build(
+        cls,
+        uncertainty: CalibrationUncertainty,
+        method: str,
+        floors_deg: Mapping[str, Mapping[str, float]] | None = None,
+    ) -> ReportedSd:
+        """The additions for a calibration's uncertainty and a method.
+
+        Args:
+            uncertainty: the calibration's uncertainty.
+            method: "ekf", "fixed_lag" or "smoother" (``ekf_naive`` as ``ekf``).
+            floors_deg: method -> joint -> model-mismatch SD [deg];
+                :data:`MODEL_MISMATCH_FLOOR_DEG` if None, ``{}`` for none.
+        """
+        table = MODEL_MISMATCH_FLOOR_DEG if floors_deg is None else floors_deg
+        key = "ekf" if method == "ekf_naive" else method
+        if key not in ("ekf", "fixed_lag", "smoother"):
+            raise UnknownNameError(
+                "method with a reported SD", method, ["ekf", "fixed_lag", "smoother"]
+            )
+        per_joint = table.get(key, {})
+        unknown = [j for j in per_joint if j not in JOINT_NAMES]
+        if unknown:
+            raise UnknownNameError("joint", unknown[0], list(JOINT_NAMES))
+        nq = len(JOINTS)
+        offset_var, gain_var = np.zeros(nq), np.zeros(nq)
+        for k, j in enumerate(JOINT_NAMES):
+            if j in OLE_JOINTS:
+                offset_var[k] = uncertainty.ole_offset_sd[j] ** 2
+                gain_var[k] = uncertainty.ole_gain_sd[j] ** 2
+            else:
+                offset_var[k] = uncertainty.mounting_sd[first_module_past(j)] ** 2
+        floor = np.deg2rad([float(per_joint.get(j, 0.0)) for j in JOINT_NAMES])
+        if not np.all(np.isfinite(floor) & (floor >= 0)):
+            raise OlearmError(f"model-mismatch floors must be >= 0 deg, got {per_joint}")
+        return cls(offset_var, gain_var, floor)
+
+    def joint_sd(self, q: np.ndarray, sd: np.ndarray) -> np.ndarray:
+        """The reported SDs [rad] (..., nq) for the filter's joint SDs ``sd`` [rad] at the
+        estimated angles ``q`` [rad] (both (..., nq))."""
+        q = np.asarray(q, float)
+        var = np.square(sd) + self.offset_var + self.gain_var * np.square(q)
+        return np.sqrt(var + np.square(self.floor))
