@@ -8,6 +8,7 @@ frames to the pty when they are due (delays, reordering).
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 import os
@@ -160,6 +161,11 @@ class Concentrator:
                 self._parts.clear()
 
     def _dispatch(self, reply: Reply) -> None:
+        broken_after = self.faults.random_counts_after_s.get(reply.node)
+        if broken_after is not None and self._sim_time() >= broken_after:
+            enc, x, y, z = self._plan.random_counts(reply.node)
+            reply = dataclasses.replace(reply, encoder=enc, x=x, y=y, z=z)
+            self.log.add("randomized", reply.node, reply.seq)
         frame = encode_frame(reply)
         fault = self._plan.choose()
         node, seq = reply.node, reply.seq

@@ -7,6 +7,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from olearm.errors import OlearmError
+from olearm.simulation.faults import encoder_count_range
+
+from .codec import ACCEL_MAX, ACCEL_MIN
 
 __all__ = ["FaultConfig", "FaultLog", "FaultPlan"]
 
@@ -31,6 +34,14 @@ class FaultConfig:
         outages: ``(start_s, duration_s)`` pairs: the serial port vanishes at ``start_s``
             (simulation time) and a new one appears ``duration_s`` later.
         seed: seed of the fault random generator.
+        random_counts_after_s: node ID -> simulation time after which that node's replies
+            carry uniformly random counts (s): a broken ADC behind a working CRC. The
+            frames stay valid (correct CRC, in-range fields): the encoder count is drawn
+            over the node's plausible range
+            (:func:`olearm.simulation.faults.encoder_count_range`), each accelerometer axis
+            over ``ACCEL_MIN..ACCEL_MAX``, by the fault random generator. The time is
+            the concentrator's when it assembles the reply (a few ms after the node
+            sampled); the sample log keeps what the source gave.
     """
 
     drop: float = 0.0
@@ -43,6 +54,7 @@ class FaultConfig:
     dead_after_s: Mapping[int, float] = field(default_factory=dict)
     outages: tuple[tuple[float, float], ...] = ()
     seed: int = 0
+    random_counts_after_s: Mapping[int, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("drop", "corrupt", "delay", "reorder"):
@@ -58,6 +70,9 @@ class FaultConfig:
         for node in self.dead_after_s:
             if node not in (1, 2, 3):
                 raise OlearmError(f"FaultConfig.dead_after_s: unknown node {node!r}")
+        for node in self.random_counts_after_s:
+            if node not in (1, 2, 3):
+                raise OlearmError(f"FaultConfig.random_counts_after_s: unknown node {node!r}")
         for start, duration in self.outages:
             if start < 0 or duration <= 0:
                 raise OlearmError(f"FaultConfig.outages: bad outage ({start}, {duration})")
@@ -75,6 +90,8 @@ class FaultLog:
         ignored_dead: requests a dead node did not answer.
         lost_in_outage: replies that could not be written because the port was gone.
         overflow: replies dropped because the serial buffer was full (host not reading).
+        randomized: reply frames whose counts were replaced by random ones
+            (``random_counts_after_s``; such a frame may also get another fault).
         outages: port outages carried out.
         events: ``(kind, node, seq)`` of every per-frame fault, in order of injection;
             kinds are the attribute names above except ``outages``.
@@ -87,6 +104,7 @@ class FaultLog:
     ignored_dead: dict[int, int] = field(default_factory=lambda: dict.fromkeys((1, 2, 3), 0))
     lost_in_outage: dict[int, int] = field(default_factory=lambda: dict.fromkeys((1, 2, 3), 0))
     overflow: dict[int, int] = field(default_factory=lambda: dict.fromkeys((1, 2, 3), 0))
+    randomized: dict[int, int] = field(default_factory=lambda: dict.fromkeys((1, 2, 3), 0))
     outages: int = 0
     events: list[tuple[str, int, int]] = field(default_factory=list)
 
@@ -126,3 +144,11 @@ class FaultPlan:
         for bit in self._rng.sample(range(8 * len(frame)), self.config.corrupt_bits):
             out[bit // 8] ^= 1 << (bit % 8)
         return bytes(out)
+
+    def random_counts(self, node: int) -> tuple[int, int, int, int]:
+        """Uniformly random ``(encoder, x, y, z)`` of ``node`` (counts), all in range: the
+        encoder over :func:`~olearm.simulation.faults.encoder_count_range`, each axis over
+        ``ACCEL_MIN..ACCEL_MAX``."""
+        lo, hi = encoder_count_range(node)
+        r = self._rng.randint
+        return r(lo, hi), r(ACCEL_MIN, ACCEL_MAX), r(ACCEL_MIN, ACCEL_MAX), r(ACCEL_MIN, ACCEL_MAX)

@@ -12,6 +12,15 @@ from olearm._package import lazy_exports
 
 if TYPE_CHECKING:
     from olearm.simulation.calibration_session import fitted_calibration_for, simulate_session
+    from olearm.simulation.faults import (
+        DEFAULT_SLIP_COUNTS,
+        FAULT_KINDS,
+        SensorFault,
+        affected_channels,
+        encoder_count_range,
+        inject,
+        inject_all,
+    )
     from olearm.simulation.synth import (
         SensorErrorModel,
         Simulation,
@@ -29,12 +38,19 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "DEFAULT_SLIP_COUNTS",
+    "FAULT_KINDS",
     "PROTOCOL_STEPS",
     "JointTrajectory",
     "SensorErrorModel",
+    "SensorFault",
     "Simulation",
     "Truth",
+    "affected_channels",
+    "encoder_count_range",
     "fitted_calibration_for",
+    "inject",
+    "inject_all",
     "min_jerk",
     "paper_protocol",
     "sample_subject",
@@ -47,12 +63,19 @@ __all__ = [
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
+        "DEFAULT_SLIP_COUNTS": ".faults",
+        "FAULT_KINDS": ".faults",
         "JointTrajectory": ".trajectory",
         "PROTOCOL_STEPS": ".trajectory",
         "SensorErrorModel": ".synth",
+        "SensorFault": ".faults",
         "Simulation": ".synth",
         "Truth": ".synth",
+        "affected_channels": ".faults",
+        "encoder_count_range": ".faults",
         "fitted_calibration_for": ".calibration_session",
+        "inject": ".faults",
+        "inject_all": ".faults",
         "min_jerk": ".trajectory",
         "paper_protocol": ".trajectory",
         "sample_subject": ".synth",

@@ -14,7 +14,15 @@ import pytest
 import serial
 
 from olearm.errors import OlearmError, ShapeError
-from olearm.network import FaultConfig, SimulatedNetwork, array_source, run_network_bench
+from olearm.network import (
+    ClientStats,
+    FaultConfig,
+    NetworkClient,
+    SimulatedNetwork,
+    array_source,
+    run_network_bench,
+    synthetic_source,
+)
 from olearm.network.canbus import (
     ACCEL_ID_BASE,
     ENCODER_ID_BASE,
@@ -182,3 +190,82 @@ def test_bench_meets_target() -> None:
     assert result["latency_ms"]["n"] == sum(result["received"].values()) >= 3 * 75
     assert all(r <= 101.0 for r in result["rate_hz"].values())  # never over-polls
     assert result["faults"] == {}
+
+
+_Node2Reply = tuple[float, tuple[int, int, int, int], tuple[int, int, int, int], int]
+"""(sampling time [s, simulation time], decoded counts, sampled counts, seq)."""
+
+
+def _random_counts_run(
+    tmp_path: Path, after_s: float, duration_s: float, seed: int = 4
+) -> tuple[list[_Node2Reply], SimulatedNetwork, ClientStats]:
+    """Node 2 breaks at ``after_s``; every accepted reply of node 2, the network, the stats."""
+    faults = FaultConfig(random_counts_after_s={2: after_s}, seed=seed)
+    out = []
+    with SimulatedNetwork(synthetic_source(), faults=faults, directory=tmp_path) as net:
+        client = NetworkClient(net.path, drain_s=0.5)
+        with client:
+            samples = list(client.samples(duration_s=duration_s))
+            stats = client.stats()
+        assert net.errors == []
+        for s in samples:
+            r = s.reply
+            entry = net.sample_log.get(r.node, r.seq)
+            assert entry is not None
+            decoded = (r.encoder, r.x, r.y, r.z)
+            if r.node != 2:
+                assert decoded == entry[1]  # the other nodes are untouched
+                continue
+            out.append((entry[0] - net.t0, decoded, entry[1], r.seq))
+    return out, net, stats
+
+
+def test_random_counts_after_s_sends_random_counts_in_valid_frames(tmp_path: Path) -> None:
+    after = 0.5
+    replies, net, stats = _random_counts_run(tmp_path, after, duration_s=1.2)
+    log = net.fault_log
+    randomized = log.seqs("randomized", 2)
+    # every frame decoded by the normal client: valid CRC and fields, nothing lost
+    assert stats.rejected_total == 0 and stats.garbage_bytes == 0
+    ns = stats.nodes[2]
+    assert ns.unanswered + ns.pending == 0 and ns.received == len(replies)
+    assert log.randomized == {1: 0, 2: len(randomized), 3: 0}
+    normal = [r for r in replies if r[3] not in randomized]
+    broken = [r for r in replies if r[3] in randomized]
+    assert len(normal) > 30 and len(broken) > 30
+    assert max(r[3] for r in normal) < min(r[3] for r in broken)  # random from then on
+    for t, decoded, sampled, _ in normal:
+        assert t < after and decoded == sampled
+    # elbow_flexion -10°..150° at the nominal R = 25 mm, 0.02 mm/count: -218.2..3272.5
+    enc_lo, enc_hi = -219, 3273
+    for t, decoded, sampled, _ in broken:
+        assert t > after - 0.2  # decided on arrival at the concentrator, ms after sampling
+        assert decoded != sampled
+        assert enc_lo <= decoded[0] <= enc_hi
+        assert all(-2048 <= v <= 2047 for v in decoded[1:])
+    broken_counts = np.array([r[1] for r in broken], float)
+    normal_counts = np.array([r[1] for r in normal], float)
+    # the source moves smoothly (< 70 counts per 10 ms); random counts jump by ~width/3
+    assert np.all(np.median(np.abs(np.diff(normal_counts, axis=0)), axis=0) < 100)
+    assert np.all(np.median(np.abs(np.diff(broken_counts, axis=0)), axis=0) > 400)
+    assert np.unique(broken_counts[:, 0]).size > 0.8 * len(broken)
+
+
+def test_random_counts_follow_the_fault_seed(tmp_path: Path) -> None:
+    def draws(seed: int, sub: str) -> list[tuple[int, int, int, int]]:
+        (tmp_path / sub).mkdir()
+        replies, net, _ = _random_counts_run(tmp_path / sub, 0.2, duration_s=0.5, seed=seed)
+        randomized = net.fault_log.seqs("randomized", 2)
+        return [r[1] for r in sorted(replies, key=lambda r: r[3]) if r[3] in randomized]
+
+    a, b, c = draws(9, "a"), draws(9, "b"), draws(10, "c")
+    k = min(len(a), len(b), len(c))
+    assert k > 15
+    assert a[:k] == b[:k]  # the k-th random reply gets the k-th draw of the seeded plan
+    assert sum(x != y for x, y in zip(a[:k], c[:k], strict=True)) == k
+
+
+def test_random_counts_after_s_validation() -> None:
+    with pytest.raises(OlearmError, match="random_counts_after_s: unknown node 5"):
+        FaultConfig(random_counts_after_s={5: 1.0})
+    assert FaultConfig(random_counts_after_s={3: 0.0}).random_counts_after_s == {3: 0.0}
