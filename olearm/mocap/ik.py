@@ -27,7 +27,12 @@ from olearm.arm.urdf import CARRYING_ANGLE_JOINT
 from olearm.errors import OlearmError, ShapeError
 
 __all__ = [
+    "CARRY_AT",
+    "CHAIN_AXES",
+    "EULER_CHAIN",
     "JOINT_LIMITS_DEG",
+    "NQ",
+    "SEGMENT_ENDS",
     "fit_carrying_angle",
     "fit_joint_angles",
     "segment_rotations",
@@ -38,14 +43,19 @@ FloatArray = NDArray[np.float64]
 
 JOINT_LIMITS_DEG = np.rad2deg(np.array([[j.lower, j.upper] for j in JOINTS]))
 """Joint limits [deg], (nq, 2), :data:`~olearm.arm.spec.JOINT_NAMES` order."""
-_NQ = len(JOINTS)
-_AXES = np.array([j.axis for j in JOINTS], float)
-_SEG_END = tuple(SEGMENT_END_JOINT[s] + 1 for s in SEGMENTS)
-_CARRY_AT = JOINT_NAMES.index(CARRYING_ANGLE_JOINT)
-# the Euler split of _euler_guess is written for this chain; another chain starts at zero
-_EULER_CHAIN = _AXES.tolist() == [
+NQ = len(JOINTS)
+"""Joints in the chain."""
+CHAIN_AXES = np.array([j.axis for j in JOINTS], float)
+"""Each joint's axis (right arm), (nq, 3)."""
+SEGMENT_ENDS = tuple(SEGMENT_END_JOINT[s] + 1 for s in SEGMENTS)
+"""Per segment, how many joints of the chain turn it."""
+CARRY_AT = JOINT_NAMES.index(CARRYING_ANGLE_JOINT)
+"""The joint before which the carrying angle's fixed rotation sits."""
+EULER_CHAIN: bool = CHAIN_AXES.tolist() == [
     [0, 0, 1], [-1, 0, 0], [0, 0, 1], [0, -1, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0]
-] and _SEG_END == (3, 5, 7)  # fmt: skip
+] and SEGMENT_ENDS == (3, 5, 7)  # fmt: skip
+"""Whether the chain is the one the Euler split of the first frame's start is written for
+(another chain starts its first frame at zero)."""
 
 
 def segment_rotations(q: ArrayLike, carrying_angle: float = 0.0) -> dict[str, FloatArray]:
@@ -60,17 +70,17 @@ def segment_rotations(q: ArrayLike, carrying_angle: float = 0.0) -> dict[str, Fl
         'upper_arm', 'forearm', 'hand' -> ``(3, 3)`` or ``(n, 3, 3)`` rotation matrices.
     """
     qa = np.asarray(q, dtype=np.float64)
-    if qa.shape[-1:] != (_NQ,) or qa.ndim > 2:
-        raise ShapeError("q", f"({_NQ},) or (n, {_NQ})", qa.shape)
+    if qa.shape[-1:] != (NQ,) or qa.ndim > 2:
+        raise ShapeError("q", f"({NQ},) or (n, {NQ})", qa.shape)
     q2 = np.atleast_2d(qa)
     carry = Rotation.from_rotvec([-carrying_angle, 0.0, 0.0])
     R = Rotation.identity(q2.shape[0])
     out = {}
-    for k in range(_NQ):
-        if k == _CARRY_AT:
+    for k in range(NQ):
+        if k == CARRY_AT:
             R = R * carry
-        R = R * Rotation.from_rotvec(_AXES[k][None, :] * q2[:, k : k + 1])
-        for s, end in zip(SEGMENTS, _SEG_END, strict=True):
+        R = R * Rotation.from_rotvec(CHAIN_AXES[k][None, :] * q2[:, k : k + 1])
+        for s, end in zip(SEGMENTS, SEGMENT_ENDS, strict=True):
             if end == k + 1:
                 out[s] = R
     return {k: (v.as_matrix()[0] if qa.ndim == 1 else v.as_matrix()) for k, v in out.items()}
@@ -92,20 +102,18 @@ def sensor_points(upper_arm_m: float, forearm_m: float) -> dict[str, FloatArray]
 
 def _chain(q: FloatArray, carrying_angle: float = 0.0) -> FloatArray:
     """Cumulative rotations ``A[k]`` before joint ``k`` (``A[nq]`` = hand), ``(nq + 1, 3, 3)``."""
-    step = Rotation.from_rotvec(_AXES * q[:, None]).as_matrix()
-    step[_CARRY_AT] = (
-        Rotation.from_rotvec([-carrying_angle, 0.0, 0.0]).as_matrix() @ step[_CARRY_AT]
-    )
-    acc = np.empty((_NQ + 1, 3, 3))
+    step = Rotation.from_rotvec(CHAIN_AXES * q[:, None]).as_matrix()
+    step[CARRY_AT] = Rotation.from_rotvec([-carrying_angle, 0.0, 0.0]).as_matrix() @ step[CARRY_AT]
+    acc = np.empty((NQ + 1, 3, 3))
     acc[0] = np.eye(3)
-    for k in range(_NQ):
+    for k in range(NQ):
         acc[k + 1] = acc[k] @ step[k]
     return acc
 
 
 def _first_guess(meas: FloatArray) -> FloatArray:
     """Start of the first frame's fit: an Euler split for the default chain, else zeros."""
-    return _euler_guess(meas) if _EULER_CHAIN else np.zeros(_NQ)
+    return _euler_guess(meas) if EULER_CHAIN else np.zeros(NQ)
 
 
 def _euler_guess(meas: FloatArray) -> FloatArray:
@@ -121,17 +129,17 @@ def _solve(
 ) -> FloatArray:
     def fun(q: FloatArray) -> FloatArray:
         acc = _chain(q, carry)
-        err = np.einsum("sji,sjk->sik", acc[list(_SEG_END)], meas)
+        err = np.einsum("sji,sjk->sik", acc[list(SEGMENT_ENDS)], meas)
         return np.asarray(Rotation.from_matrix(err).as_rotvec().reshape(-1))
 
     def jac(q: FloatArray) -> FloatArray:
         acc = _chain(q, carry)
         r = fun(q).reshape(3, 3)
-        out = np.zeros((3 * len(_SEG_END), _NQ))
-        for s, end in enumerate(_SEG_END):
+        out = np.zeros((3 * len(SEGMENT_ENDS), NQ))
+        for s, end in enumerate(SEGMENT_ENDS):
             ji = left_jacobian_inverse(r[s])
             for k in range(end):
-                out[3 * s : 3 * s + 3, k] = -ji @ (acc[end].T @ (acc[k] @ _AXES[k]))
+                out[3 * s : 3 * s + 3, k] = -ji @ (acc[end].T @ (acc[k] @ CHAIN_AXES[k]))
         return out
 
     start = np.clip(x0, lo + 1e-9, hi - 1e-9)
@@ -171,12 +179,12 @@ def fit_joint_angles(
     for s, r in zip(SEGMENTS, arrs, strict=True):
         if r.ndim != 3 or r.shape[1:] != (3, 3) or r.shape[0] != arrs[0].shape[0]:
             raise ShapeError(f"R_thorax_segment['{s}']", f"({arrs[0].shape[0]}, 3, 3)", r.shape)
-    if q_init is not None and np.shape(q_init) != (_NQ,):
-        raise ShapeError("q_init", f"({_NQ},)", np.shape(q_init))
+    if q_init is not None and np.shape(q_init) != (NQ,):
+        raise ShapeError("q_init", f"({NQ},)", np.shape(q_init))
     meas = np.stack(arrs, axis=1)
     lo, hi = np.deg2rad(JOINT_LIMITS_DEG).T
     n = meas.shape[0]
-    q = np.full((n, _NQ), np.nan)
+    q = np.full((n, NQ), np.nan)
     resid = np.full((n, 3), np.nan)
     prev = None if q_init is None else np.asarray(q_init, np.float64)
     for i in range(n):
@@ -186,7 +194,7 @@ def fit_joint_angles(
         x0 = _first_guess(meas[i]) if prev is None else prev
         q[i] = _solve(meas[i], x0, lo, hi, carrying_angle)
         prev = q[i]
-        model = _chain(q[i], carrying_angle)[list(_SEG_END)]
+        model = _chain(q[i], carrying_angle)[list(SEGMENT_ENDS)]
         err = Rotation.from_matrix(np.einsum("sji,sjk->sik", model, meas[i])).magnitude()
         resid[i] = np.rad2deg(err)
     return q, resid

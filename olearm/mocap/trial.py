@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from olearm.arm.spec import SEGMENTS
 from olearm.errors import UnknownNameError
 
-__all__ = ["MocapTrial", "available_trials", "load_trial", "save_trial"]
+__all__ = ["MocapTrial", "available_trials", "load_trial", "load_trial_file", "save_trial"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,7 +50,9 @@ class MocapTrial:
         ik_residual_deg: ``(n, 3)`` per-segment orientation misfit of ``q`` (deg).
         cutoff_hz: low-pass cutoff used for the derivatives (Hz).
         carrying_angle: the subject's carrying angle used by the IK (rad), fitted over all
-            the subject's trials (:func:`olearm.mocap.ik.fit_carrying_angle`).
+            the subject's trials (:func:`olearm.mocap.ue_adl.subject_carrying_angle`).
+        rest: ``(n,)`` the hand still on the table before and after the task
+            (:func:`olearm.mocap.rest.detect_rest`); all False if unknown.
     """
 
     name: str
@@ -67,6 +69,11 @@ class MocapTrial:
     ik_residual_deg: FloatArray
     cutoff_hz: float
     carrying_angle: float = 0.0
+    rest: NDArray[np.bool_] | None = None
+
+    def __post_init__(self) -> None:
+        if self.rest is None:
+            object.__setattr__(self, "rest", np.zeros(np.asarray(self.t).shape[0], bool))
 
 
 def save_trial(trial: MocapTrial, path: str | Path, dtype: type = np.float32) -> None:
@@ -77,7 +84,13 @@ def save_trial(trial: MocapTrial, path: str | Path, dtype: type = np.float32) ->
     scalars = np.array([trial.rate_hz, trial.cutoff_hz, trial.carrying_angle])
     meta = {"name": np.array(trial.name), "scalars": scalars}
     meta |= {"lengths_keys": np.array(list(trial.lengths)), "t": trial.t}
+    meta |= {"rest": np.asarray(trial.rest, bool)}
     np.savez_compressed(path, lengths=np.array(list(trial.lengths.values())), **meta, **arrs)  # type: ignore[arg-type]
+
+
+def load_trial_file(path: str | Path) -> MocapTrial:
+    """Read a trial .npz written by :func:`save_trial`; rotations re-orthonormalised."""
+    return _load_npz(Path(path))
 
 
 def _load_npz(path: Any) -> MocapTrial:
@@ -93,9 +106,10 @@ def _load_npz(path: Any) -> MocapTrial:
     lengths = dict(zip(f["lengths_keys"].tolist(), g["lengths"].tolist(), strict=True))
     rate, cutoff, carry = g["scalars"].tolist()
     arrays: dict[str, Any] = {k: g[k] for k in _ARRAYS}
+    rest = f["rest"].astype(bool) if "rest" in f else None
     return MocapTrial(
         str(f["name"]), rate, lengths=lengths, cutoff_hz=cutoff, carrying_angle=carry,
-        **arrays, **seg,
+        rest=rest, **arrays, **seg,
     )  # fmt: skip
 
 

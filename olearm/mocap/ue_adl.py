@@ -3,20 +3,21 @@
 Source data: UE_ADLdatabase by Mia Huang, San Francisco State University
 (github.com/MiaH-kin/UE_ADLdatabase, commit d196e59b, 2021-12-29), MIT licence.
 
-Thorax frame (fixed in the lab, trunk kept still): x anterior (lab Y), y left (lab -X),
-z up (lab Z), origin at the trial's mean glenohumeral (GH) centre. Joint chain (intrinsic)::
-
-    R_thorax_humerus  = Rz(q0) R_-x(q1) Rz(q2)
-    R_humerus_forearm = R_-y(q3) Rz(q4)
-    R_forearm_hand    = Rx(q5) Ry(q6)
-
-See ``docs/ue_adl.md`` for the processing and the measured accuracy.
+Per subject (:func:`calibrate_subject`): the marker clusters' shapes, the landmarks in them,
+the functional glenohumeral (GH) centre pooled over all the subject's trials, the hand's
+offset to its cluster, the thorax heading from the acromion clusters of the static trial,
+the ulnar carrying angle and the forearm length. Per trial (:func:`trial_from_markers`): the
+segment frames (:mod:`olearm.mocap.frames`) in the thorax frame (x anterior, y left, z up,
+origin the trial's mean GH centre), the modules' sensor points and their accelerations, the
+rest phases, and the model's joint angles fitted to the frames (the truth). See
+``docs/ue_adl.md`` for the processing and what was measured.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,16 +25,27 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from olearm.arm.spec import SEGMENTS
-from olearm.errors import FormatError, MissingDependencyError, OlearmError, UnknownNameError
-from olearm.mocap.ik import fit_carrying_angle, fit_joint_angles, sensor_points
+from olearm.errors import FormatError, MissingDependencyError, OlearmError
+from olearm.mocap.frames import (
+    BLEND_DEG,
+    ArmFrames,
+    R_lab_thorax_from_heading,
+    arm_frames,
+    cluster_poses,
+    lab_to_thorax,
+    static_ulnar_carrying_angle,
+    thorax_heading,
+)
+from olearm.mocap.ik import sensor_points
+from olearm.mocap.ik_batch import batch_ik, fit_carrying_angle_batch
 from olearm.mocap.markers import (
     RigidCluster,
     differentiate,
     fill_marker_gaps,
     functional_joint_centre,
     lowpass,
-    reconstruct,
 )
+from olearm.mocap.rest import detect_rest
 from olearm.mocap.trial import MocapTrial
 from olearm.mocap.vicon import MarkerData, read_vicon_csv
 
@@ -47,19 +59,24 @@ __all__ = [
     "read_adlinfo",
     "subject_carrying_angle",
     "trial_from_markers",
+    "trim_to_clean_span",
 ]
 
 FloatArray = NDArray[np.float64]
 
-ACCEL_CUTOFF_HZ = 4.0
-"""Low-pass cutoff before differentiating marker positions [Hz]. The wrist centre seen by
-the hand cluster and by the forearm cluster is one point; the two accelerations differ by
-0.41-0.60 m/s² RMS at 6 Hz but 0.22-0.33 m/s² at 4 Hz, while the forearm cluster's own
-acceleration changes by < 0.05 m/s² between 4 and 6 Hz: the 4-6 Hz band of the hand
-cluster is marker flicker, which a real accelerometer would not see (docs/ue_adl.md)."""
+ACCEL_CUTOFF_HZ = 6.0
+"""Low-pass cutoff [Hz] of the sensor-point positions before differentiating them twice
+(4th-order Butterworth, filtfilt, then central differences: -3 dB at 5.3 Hz for the whole
+differentiator). Two cluster estimates of the same joint centre (the wrist from the hand and
+the forearm clusters, the elbow from the upper-arm and the forearm clusters) stay coherent up
+to 3.9-7.0 Hz and lose it above (coherence 0.5 there, all six subjects): what the markers
+carry above is their own noise and skin motion, not the segment's. Measured in
+docs/ue_adl.md; an accelerometer strapped on sees its own soft tissue, which the simulator
+models separately."""
 
 R_LAB_THORAX = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-"""Columns: thorax x, y, z axes in lab coordinates."""
+"""Columns: thorax x, y, z axes in lab coordinates for a subject facing the lab's +Y (heading
+0). Every trial now uses its subject's measured heading (:attr:`ClusterCalibration.heading`)."""
 
 _CLUSTERS = ("RSHO", "RUAR", "RLAR", "RHAN")
 _LANDMARKS = ("RLEP", "RMEP", "RSPR", "RSPU")
@@ -137,6 +154,12 @@ class ClusterCalibration:
             'RSPR', 'RSPU' in both RHAN and RLAR.
         R_handcluster_hand: hand anatomical frame in the hand cluster frame (static trial
             with the wrist taken as neutral).
+        heading: the thorax heading [rad] (:func:`olearm.mocap.frames.thorax_heading`).
+        ulnar_carrying_angle: [rad], for the forearm-plane humerus
+            (:func:`olearm.mocap.frames.static_ulnar_carrying_angle`).
+        upper_arm_m: |GH - elbow centre| [m].
+        forearm_m: median over the subject's trials of |elbow - wrist centre| [m] (the model
+            has one forearm length), NaN without trials.
     """
 
     subject: str
@@ -146,53 +169,81 @@ class ClusterCalibration:
     gh_residual_m: FloatArray
     landmarks: Mapping[str, FloatArray]
     R_handcluster_hand: FloatArray
+    heading: float = 0.0
+    ulnar_carrying_angle: float = 0.0
+    upper_arm_m: float = float("nan")
+    forearm_m: float = float("nan")
+
+    @property
+    def R_lab_thorax(self) -> FloatArray:
+        """The thorax axes (columns) in lab coordinates."""
+        return R_lab_thorax_from_heading(self.heading)
+
+    def frames(
+        self, data: MarkerData, blend_deg: tuple[float, float] | None = BLEND_DEG
+    ) -> ArmFrames:
+        """The anatomical frames of a trial, lab coordinates
+        (:func:`~olearm.mocap.frames.arm_frames`)."""
+        return arm_frames(
+            cluster_poses(data, self.clusters),
+            self.landmarks,
+            self.gh_upper_arm,
+            self.R_handcluster_hand,
+            ulnar_carrying_angle=self.ulnar_carrying_angle,
+            blend_deg=blend_deg,
+        )
 
 
-def _poses(data: MarkerData, clusters: Mapping[str, RigidCluster]) -> dict[str, tuple]:
-    return {c: cl.pose(data.stack(cl.names)) for c, cl in clusters.items()}
+def _cluster_markers(clusters: Mapping[str, RigidCluster]) -> list[str]:
+    return [n for cl in clusters.values() for n in cl.names]
 
 
-def _frame(z_from: FloatArray, z_to: FloatArray, v: FloatArray, v_is_x: bool) -> FloatArray:
-    """Frames ``(n, 3, 3)`` with z along ``z_to - z_from`` and x (or y) closest to ``v``."""
-    z = z_to - z_from
-    z /= np.linalg.norm(z, axis=1, keepdims=True)
-    w = np.cross(z, v) if v_is_x else np.cross(v, z)
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    x, y = (np.cross(w, z), w) if v_is_x else (w, np.cross(z, w))
-    return np.stack([x, y, z], axis=2)
+def trim_to_clean_span(
+    data: MarkerData, names: Sequence[str], max_gap_frames: int = 10
+) -> tuple[MarkerData, tuple[int, int]]:
+    """Fill gaps of at most ``max_gap_frames`` in the named markers (PCHIP) and keep the longest
+    run of frames in which all of them are present.
 
+    A longer gap, or one at either end, is not invented: the trial is trimmed (not split, so
+    it keeps its start and end rests with its motion). None of the 120 UE_ADL right-arm
+    trials needs it.
 
-def _arm_frames(
-    cal: ClusterCalibration, poses: Mapping[str, tuple], styloids: str = "RHAN"
-) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
-    """Anatomical orientations and origins in lab coordinates (m)."""
-    if styloids not in ("RHAN", "RLAR"):
-        raise UnknownNameError("styloid cluster", styloids, ("RHAN", "RLAR"))
-    (ru, ou, _), (rs, os_, _), (rh, oh, _) = (poses[c] for c in ("RUAR", styloids, "RHAN"))
-    lm = cal.landmarks
-    lep, mep = reconstruct(ru, ou, lm["RLEP/RUAR"]), reconstruct(ru, ou, lm["RMEP/RUAR"])
-    spr = reconstruct(rs, os_, lm[f"RSPR/{styloids}"])
-    spu = reconstruct(rs, os_, lm[f"RSPU/{styloids}"])
-    gh, ejc, wjc = reconstruct(ru, ou, cal.gh_upper_arm), 0.5 * (lep + mep), 0.5 * (spr + spu)
-    rot = {
-        "upper_arm": _frame(ejc, gh, mep - lep, v_is_x=False),
-        "forearm": _frame(wjc, ejc, spr - spu, v_is_x=True),
-        "hand": np.einsum("nij,jk->nik", rh, cal.R_handcluster_hand),
-    }
-    wjc_hand = 0.5 * (reconstruct(rh, oh, lm["RSPR/RHAN"]) + reconstruct(rh, oh, lm["RSPU/RHAN"]))
-    return rot, {"upper_arm": gh, "forearm": ejc, "hand": wjc_hand, "wrist": wjc}
+    Returns:
+        The treated trial and the half-open frame range kept.
+
+    Raises:
+        OlearmError: no frame has all the markers.
+    """
+    filled, _ = fill_marker_gaps(data, max_gap_frames, names)
+    good = np.ones(data.n_frames, bool)
+    for n in names:
+        good &= ~np.isnan(filled.marker(n)).any(axis=1)
+    edges = np.diff(np.concatenate([[0], good.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    if not starts.size:
+        raise OlearmError(f"{data.source}: no frame has all the cluster markers")
+    k = int(np.argmax(stops - starts))
+    lo, hi = int(starts[k]), int(stops[k])
+    if (lo, hi) != (0, data.n_frames):
+        pos = {m: v[lo:hi] for m, v in filled.positions.items()}
+        filled = MarkerData(
+            data.rate_hz, data.frames[lo:hi], data.names, pos, data.subject, data.source
+        )
+    return filled, (lo, hi)
 
 
 def calibrate_subject(static: MarkerData, functional: Sequence[MarkerData]) -> ClusterCalibration:
-    """Place the GH centre, epicondyles, styloids and hand frame in the marker clusters.
+    """Place the GH centre, epicondyles, styloids and hand frame in the marker clusters, and
+    measure the subject's heading, ulnar carrying angle and segment lengths.
 
     The GH centre is the functional (SCoRE) centre of the upper-arm cluster relative to the
     acromion cluster over all ``functional`` trials; the landmarks come from ``static``
-    (epicondyles in the upper-arm cluster, styloids in both the hand and forearm clusters).
+    (epicondyles in the upper-arm cluster, styloids in both the hand and forearm clusters);
+    the heading from the static trial's acromion clusters (heading 0 if it has no left one).
 
     Args:
         static: the subject's static trial (landmarks visible).
-        functional: dynamic trials of the same subject (gaps are ignored).
+        functional: dynamic trials of the same subject (gaps are filled or trimmed).
 
     Raises:
         OlearmError: missing markers, or no dynamic trial.
@@ -210,20 +261,35 @@ def calibrate_subject(static: MarkerData, functional: Sequence[MarkerData]) -> C
     for c in _CLUSTERS:
         names = [f"{c}{i}" for i in range(1, 5)]
         clusters[c] = RigidCluster.from_markers(names, static.stack(names))
-    ps = [_poses(d, {k: clusters[k] for k in ("RSHO", "RUAR")}) for d in functional]
+    trials = [trim_to_clean_span(d, _cluster_markers(clusters))[0] for d in functional]
+    ps = [cluster_poses(d, {k: clusters[k] for k in ("RSHO", "RUAR")}) for d in trials]
     cat = [np.concatenate([p[c][j] for p in ps]) for c in ("RSHO", "RUAR") for j in (0, 1)]
     gh_a, gh_u, dist = functional_joint_centre(*cat)
-    st = _poses(static, clusters)
+    st = cluster_poses(static, clusters)
     lm = {
         f"{m}/{c}": clusters[c].to_local(st[c][0], st[c][1], static.marker(m))
         for m, cs in zip(_LANDMARKS, (("RUAR",), ("RUAR",), _STYL, _STYL), strict=True)
         for c in cs
     }
-    cal = ClusterCalibration(static.subject, clusters, gh_a, gh_u, dist, lm, np.eye(3))
-    rot, _ = _arm_frames(cal, st)
-    rel = np.einsum("nji,njk->nik", st["RHAN"][0], rot["forearm"])
+    c_u = static_ulnar_carrying_angle(static, clusters, lm, gh_u)
+    f_st = arm_frames(st, lm, gh_u, np.eye(3), ulnar_carrying_angle=c_u, blend_deg=None)
+    rel = np.einsum("nji,njk->nik", st["RHAN"][0], f_st.rot["forearm"])
     r_hc_hand = Rotation.from_matrix(rel[~np.isnan(rel).any(axis=(1, 2))]).mean().as_matrix()
-    return ClusterCalibration(static.subject, clusters, gh_a, gh_u, dist, lm, r_hc_hand)
+    try:
+        heading = thorax_heading(static)
+    except OlearmError as exc:
+        warnings.warn(f"{exc}: the subject is taken to face the lab's +Y", stacklevel=2)
+        heading = 0.0
+    ejc = 0.5 * (lm["RLEP/RUAR"] + lm["RMEP/RUAR"])
+    cal = ClusterCalibration(
+        static.subject, clusters, gh_a, gh_u, dist, lm, r_hc_hand, heading, c_u,
+        float(np.linalg.norm(gh_u - ejc)),
+    )  # fmt: skip
+    fa = [
+        np.linalg.norm(f.origin["forearm"] - f.origin["hand"], axis=1)
+        for f in map(cal.frames, trials)
+    ]
+    return replace(cal, forearm_m=float(np.nanmedian(np.concatenate(fa))))
 
 
 def trial_from_markers(
@@ -234,8 +300,8 @@ def trial_from_markers(
     participant: Participant | None = None,
     cutoff_hz: float = ACCEL_CUTOFF_HZ,
     max_gap_frames: int = 10,
-    styloids: str = "RHAN",
     carrying_angle: float = 0.0,
+    blend_deg: tuple[float, float] | None = BLEND_DEG,
 ) -> MocapTrial:
     """Process one dynamic trial with a subject calibration.
 
@@ -244,33 +310,26 @@ def trial_from_markers(
         data: the trial's markers.
         cal: the subject's calibration.
         participant: measured anthropometry, for ``lengths``.
-        cutoff_hz: low-pass cutoff before differentiation (Hz).
-        max_gap_frames: longest cluster-marker gap to interpolate (frames).
-        styloids: cluster that carries the styloids (hence the wrist centre and the
-            forearm's axial rotation): 'RHAN' (default, see docs/ue_adl.md) or 'RLAR'.
-        carrying_angle: the subject's carrying angle for the IK (rad); see
+        cutoff_hz: low-pass cutoff before differentiation [Hz].
+        max_gap_frames: longest cluster-marker gap to interpolate [frames] (longer: the
+            trial is trimmed, :func:`trim_to_clean_span`).
+        carrying_angle: the subject's carrying angle for the IK [rad]; see
             :func:`subject_carrying_angle`.
-
-    Raises:
-        OlearmError: a cluster marker has a gap longer than ``max_gap_frames`` (trim it).
+        blend_deg: the humerus blend window (:data:`olearm.mocap.frames.BLEND_DEG`); None
+            for the epicondyles alone.
     """
-    names = [n for cl in cal.clusters.values() for n in cl.names]
-    data, gaps = fill_marker_gaps(data, max_gap_frames, names)
-    if any(not g.filled for g in gaps):
-        bad = [f"{g.marker}[{g.start}:{g.stop}]" for g in gaps if not g.filled]
-        raise OlearmError(f"{name}: unfillable marker gaps {bad}")
-    rot_lab, org_lab = _arm_frames(cal, _poses(data, cal.clusters), styloids)
-    origin = org_lab["upper_arm"].mean(axis=0)
-    rot = {s: np.einsum("ji,njk->nik", R_LAB_THORAX, rot_lab[s]) for s in SEGMENTS}
-    org = {s: (org_lab[s] - origin) @ R_LAB_THORAX for s in SEGMENTS}
-    ejc_local = 0.5 * (cal.landmarks["RLEP/RUAR"] + cal.landmarks["RMEP/RUAR"])
-    l_ua = float(np.linalg.norm(cal.gh_upper_arm - ejc_local))
-    l_fa = float(np.median(np.linalg.norm(org_lab["forearm"] - org_lab["wrist"], axis=1)))
+    data, _ = trim_to_clean_span(data, _cluster_markers(cal.clusters), max_gap_frames)
+    f = cal.frames(data, blend_deg)
+    R_lt = cal.R_lab_thorax
+    origin = f.origin["upper_arm"].mean(axis=0)
+    rot = {s: lab_to_thorax(R_lt, rot=f.rot[s]) for s in SEGMENTS}
+    org = {s: lab_to_thorax(R_lt, pts=f.origin[s], origin=origin) for s in SEGMENTS}
+    l_ua, l_fa = cal.upper_arm_m, cal.forearm_m
     pts = sensor_points(l_ua, l_fa)
     p = {s: org[s] + np.einsum("nij,j->ni", rot[s], pts[s]) for s in SEGMENTS}
     fs = data.rate_hz
     a = {s: differentiate(differentiate(lowpass(p[s], fs, cutoff_hz), fs), fs) for s in SEGMENTS}
-    q, resid = fit_joint_angles(rot, carrying_angle=carrying_angle)
+    q, resid = batch_ik(rot, carrying_angle)
     qd = differentiate(lowpass(q, fs, cutoff_hz), fs)
     part, nan = participant, float("nan")
     lengths = {
@@ -298,34 +357,35 @@ def trial_from_markers(
         lengths=lengths,
         cutoff_hz=cutoff_hz,
         carrying_angle=carrying_angle,
+        rest=detect_rest(p["hand"], rot["hand"], fs),
         **arrays,
     )
 
 
 def subject_carrying_angle(
-    cal: ClusterCalibration, trials: Sequence[MarkerData], max_gap_frames: int = 10
+    cal: ClusterCalibration,
+    trials: Sequence[MarkerData],
+    max_gap_frames: int = 10,
+    blend_deg: tuple[float, float] | None = BLEND_DEG,
 ) -> float:
-    """The subject's carrying angle (rad): the best IK fit over all its dynamic trials.
-
-    Args:
-        cal: the subject's calibration.
-        trials: the subject's dynamic trials.
-        max_gap_frames: longest cluster-marker gap to interpolate (frames).
+    """The subject's carrying angle [rad]: the best IK fit over all its dynamic trials (every
+    5th frame; :func:`olearm.mocap.ik_batch.fit_carrying_angle_batch`), with the humerus
+    frames the trials will be processed with (``blend_deg``, as :func:`trial_from_markers`).
 
     Raises:
-        OlearmError: no trial, or no frame with every segment.
+        OlearmError: no trial.
     """
     if not trials:
         raise OlearmError("subject_carrying_angle needs at least one dynamic trial")
-    names = [n for cl in cal.clusters.values() for n in cl.names]
+    names = _cluster_markers(cal.clusters)
     parts = []
     for data in trials:
-        filled, _ = fill_marker_gaps(data, max_gap_frames, names)
-        rot, _ = _arm_frames(cal, _poses(filled, cal.clusters))
-        parts.append({k: np.einsum("ji,njk->nik", R_LAB_THORAX, rot[k][::5]) for k in SEGMENTS})
+        filled, _ = trim_to_clean_span(data, names, max_gap_frames)
+        f = cal.frames(filled, blend_deg)
+        parts.append({k: lab_to_thorax(cal.R_lab_thorax, rot=f.rot[k][::5]) for k in SEGMENTS})
     parts.sort(key=lambda p: p["hand"].tobytes())  # the same frames in any trial order
     pooled = {k: np.concatenate([p[k] for p in parts]) for k in SEGMENTS}
-    return fit_carrying_angle(pooled, every=1)
+    return fit_carrying_angle_batch(pooled)
 
 
 def process_trial(
@@ -343,15 +403,16 @@ def process_trial(
     Args:
         raw_csv: dynamic trial.
         static_csv: the subject's static trial.
-        functional_csvs: more dynamic trials of the subject for the GH-centre fit (the
-            trial itself is always used).
+        functional_csvs: more dynamic trials of the subject for the GH-centre fit and the
+            carrying angle (the trial itself is always used).
         adlinfo_xlsx: optional ADLinfo.xlsx for the measured lengths.
         name: trial name; default the file stem.
-        cutoff_hz: low-pass cutoff before differentiation (Hz).
-        max_gap_frames: longest cluster-marker gap to interpolate (frames).
+        cutoff_hz: low-pass cutoff before differentiation [Hz].
+        max_gap_frames: longest cluster-marker gap to interpolate [frames].
     """
     data = read_vicon_csv(raw_csv)
-    extra = [read_vicon_csv(f) for f in functional_csvs]
+    own = Path(raw_csv).resolve()
+    extra = [read_vicon_csv(f) for f in functional_csvs if Path(f).resolve() != own]
     cal = calibrate_subject(read_vicon_csv(static_csv), [data, *extra])
     part = read_adlinfo(adlinfo_xlsx).get(data.subject) if adlinfo_xlsx else None
     return trial_from_markers(

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from olearm.arm.anthropometry import SegmentLengths
@@ -22,7 +23,7 @@ TRIALS = ("ADL001AR1", "ADL001CR1", "ADL001DR1", "ADL001FR1", "ADL002DR1")
 LO, HI = np.deg2rad(JOINT_LIMITS_DEG).T
 
 
-def _rot(axis: list[float], angle: float) -> np.ndarray:
+def _rot(axis: ArrayLike, angle: float) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(axis, float) * angle).as_matrix()
 
 
@@ -178,6 +179,13 @@ def test_shipped_trials() -> None:
             np.testing.assert_allclose(err, tr.ik_residual_deg[:, k], atol=1e-3)
         qd = differentiate(lowpass(tr.q, tr.rate_hz, tr.cutoff_hz), tr.rate_hz)
         np.testing.assert_allclose(tr.qd, qd, atol=1e-4)
+        assert tr.cutoff_hz == 6.0
+        # rest labels: the hand still on the table at the start and at the end, not between
+        assert tr.rest is not None and tr.rest.dtype == bool and tr.rest.shape == (n,)
+        assert tr.rest[:10].all() and tr.rest[-10:].all()
+        edges = np.diff(np.concatenate([[0], (~tr.rest).astype(int), [0]]))
+        moving = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+        assert 0.1 < tr.rest.mean() < 0.7 and moving.max() >= 100  # the task: >= 1 s
     drink = np.rad2deg(np.ptp(load_trial("ADL001DR1").q, axis=0))
     assert drink[JOINT_NAMES.index("elbow_flexion")] > 60
     comb = np.rad2deg(load_trial("ADL001CR1").q.max(axis=0))
@@ -213,8 +221,11 @@ def test_process_raw_excerpt() -> None:
 @pytest.mark.slow
 @pytest.mark.skipif(not SHARED.is_dir(), reason="needs /work/shared/data/ue_adl")
 def test_process_reproduces_shipped() -> None:
+    """The shipped clip is process_trial's output with the calibration over all 20 raw trials
+    of the subject (as tools/make_ue_adl_data.py makes it), up to float32 storage."""
     subj = SHARED / "ADL001"
-    others = [subj / f"ADL001{t}.csv" for t in ("AR1", "CR1", "DR1")]
+    others = sorted(p for p in subj.glob("ADL001?R?.csv") if p.stem != "ADL001FR1")
+    assert len(others) == 19
     tr = process_trial(
         subj / "ADL001FR1.csv",
         subj / "ADL001_static.csv",
@@ -223,10 +234,15 @@ def test_process_reproduces_shipped() -> None:
     )
     shipped = load_trial("ADL001FR1")
     assert tr.lengths == pytest.approx(shipped.lengths, abs=1e-6)
-    np.testing.assert_allclose(tr.q, shipped.q, atol=1e-5)
-    np.testing.assert_allclose(
-        tr.a_thorax_sensor["hand"], shipped.a_thorax_sensor["hand"], atol=1e-5
-    )
+    assert tr.carrying_angle == pytest.approx(shipped.carrying_angle, abs=1e-9)  # float64 kept
+    assert tr.cutoff_hz == shipped.cutoff_hz == 6.0
+    # float32 storage: |q| < 3 rad, |a| < 20 m/s² -> rounding < 2e-7 and < 1.2e-6
+    np.testing.assert_allclose(tr.q, shipped.q, atol=1e-6)
+    np.testing.assert_allclose(tr.ik_residual_deg, shipped.ik_residual_deg, atol=1e-5)
+    for s in SEGMENTS:
+        np.testing.assert_allclose(tr.a_thorax_sensor[s], shipped.a_thorax_sensor[s], atol=1e-5)
+        np.testing.assert_allclose(tr.p_thorax_sensor[s], shipped.p_thorax_sensor[s], atol=1e-7)
+    np.testing.assert_array_equal(tr.rest, shipped.rest)
     info = read_adlinfo(SHARED / "ADLinfo.xlsx")
     assert set(info) == {f"ADL{i:03d}" for i in range(1, 17)}
     assert info["ADL002"].forearm_m["R"] == pytest.approx(0.225)
