@@ -100,6 +100,13 @@ def run(args: argparse.Namespace) -> int:
     assert isinstance(link, dict)
     lat = res["latency_ms_node_sample_to_estimate"] or res["latency_ms_receipt_to_estimate"]
     print(f"{res['cycles']} cycles, {res['replies']} replies; latency [ms] {lat}")
+    flagged = res.get("flagged_cycles") or {}
+    assert isinstance(flagged, dict)
+    if any(flagged.values()):
+        print(
+            "cycles with a sensor fault flag: "
+            + ", ".join(f"{c} {n}" for c, n in flagged.items() if n)
+        )
     print(
         f"link: reconnects {link.get('reconnects')}, rejected frames {link.get('rejected_total')}"
     )

@@ -25,6 +25,8 @@ if TYPE_CHECKING:
     from olearm.estimation.filter_model import FilterModel, Layout
     from olearm.estimation.health import (
         FLAG_BITS,
+        OUT_BITS,
+        REANCHOR_MAX_UNCHANGED,
         STEP_FLAGS,
         SensorHealth,
         describe_flags,
@@ -46,7 +48,12 @@ if TYPE_CHECKING:
     from olearm.estimation.rest import RestDetector, rest_step
     from olearm.estimation.smoother import fixed_lag_smooth, rts_smooth
     from olearm.estimation.start import initial_fit
-    from olearm.estimation.tracker import OLE_PLAUSIBLE_MARGIN_DEG, EkfTracker, StepResult
+    from olearm.estimation.tracker import (
+        OFFSET_FLOOR_FRACTION,
+        OLE_PLAUSIBLE_MARGIN_DEG,
+        EkfTracker,
+        StepResult,
+    )
     from olearm.estimation.tracking import (
         MAX_DUPLICATE_FRACTION,
         prepare,
@@ -54,19 +61,24 @@ if TYPE_CHECKING:
         track_measurements,
     )
     from olearm.estimation.uncertainty import (
+        DEGRADED_SD_FACTOR,
         MODEL_MISMATCH_FLOOR_DEG,
         ReportedSd,
         first_module_past,
     )
 
 __all__ = [
+    "DEGRADED_SD_FACTOR",
     "FLAGS_PREFIX",
     "FLAG_BITS",
     "MAX_DUPLICATE_FRACTION",
     "METHODS",
     "MODEL_MISMATCH_FLOOR_DEG",
+    "OFFSET_FLOOR_FRACTION",
     "OLE_PLAUSIBLE_MARGIN_DEG",
+    "OUT_BITS",
     "PROCESS_MODELS",
+    "REANCHOR_MAX_UNCHANGED",
     "SMOOTHER_WINDOW_STEPS",
     "STEP_FLAGS",
     "AngleTable",
@@ -117,6 +129,7 @@ __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "AngleTable": ".angles",
+        "DEGRADED_SD_FACTOR": ".uncertainty",
         "EkfConfig": ".config",
         "EkfTracker": ".tracker",
         "Estimate": ".estimate",
@@ -132,8 +145,11 @@ __getattr__, __dir__ = lazy_exports(
         "MAX_DUPLICATE_FRACTION": ".tracking",
         "METHODS": ".methods",
         "MODEL_MISMATCH_FLOOR_DEG": ".uncertainty",
+        "OFFSET_FLOOR_FRACTION": ".tracker",
         "OLE_PLAUSIBLE_MARGIN_DEG": ".tracker",
+        "OUT_BITS": ".health",
         "PROCESS_MODELS": ".config",
+        "REANCHOR_MAX_UNCHANGED": ".health",
         "ReportedSd": ".uncertainty",
         "RestDetector": ".rest",
         "SMOOTHER_WINDOW_STEPS": ".lag_window",

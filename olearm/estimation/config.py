@@ -38,6 +38,9 @@ class EkfConfig:
         ole_slip_sd_m: SD of the OLE wire's skin slip, a displacement [m] (its angle is
             this over the joint radius of the subject's calibration); 0: not modelled.
         ole_slip_tau_s: its correlation time [s].
+        ole_offset_states: give each OLE a constant offset state, certain until its encoder
+            jumps (then as uncertain as the jump: a slipped strip, or a joint that really
+            moved that fast; the accelerometers tell which where they see the joint).
         accel_sd: specific-force white-noise SD per axis [m/s²].
         sta_sd_deg: SD of the modules' soft-tissue rotation per axis [deg] (0: not
             modelled).
@@ -46,6 +49,9 @@ class EkfConfig:
             modelled).
         root_accel_tau_s: its correlation time [s].
         prior_sd_frac: neutral-pose prior SD as a fraction of each joint's half range.
+        prior_mean_deg: joint -> the prior's mean [deg] (others 0, the neutral pose).
+        prior_sd_deg: joint -> the prior's SD [deg] (others ``prior_sd_frac`` of their
+            half range).
         prior_window_s: the prior's information is spread over this time [s].
         prior_every: the prior rows join the update every this many steps (their
             weight scaled to match), so most updates are smaller.
@@ -74,12 +80,27 @@ class EkfConfig:
         gate_prob: false-alarm probability of the innovation gate per channel.
         max_rejects: after this many consecutive rejections a channel is declared faulty
             and stays out (it is never forced in).
-        recover_s: a faulty channel comes back after passing the gate for this long [s].
-        stuck_ole_s: an OLE reading unchanged this long while the arm moves is stuck [s].
+        recover_s: a faulty channel comes back after this long consistent with the
+            prediction [s]: each step within the ``recover_prob`` quantile of its
+            innovation's chi-square, with an OLE's innovation SD under
+            ``recover_max_sd_rad`` or a quarter of the jump that put it out (a wide
+            prediction would pass any reading).
+        recover_prob: that quantile.
+        recover_max_sd_rad: that SD [rad].
+        stuck_ole_s: an OLE reading unchanged this long while the arm moves and the model
+            predicts it elsewhere (``stuck_ole_d2``) is stuck [s]; a still joint's
+            encoder may not change for seconds, so an unchanged count alone says nothing.
+        stuck_ole_d2: the squared normalised innovation above which the model "predicts it
+            elsewhere".
+        stuck_ole_long_s: an OLE reading unchanged this long while the arm moves is stuck
+            whatever the model predicts [s] (a joint the accelerometers cannot see, such
+            as the shoulder plane, gives no innovation to go by).
         stuck_accel_s: an accelerometer reading unchanged (all three axes) this long is
             stuck [s] (its noise moves it every sample).
         dead_node_s: a node silent this long is dead (flagged) [s].
-        jump_ole_rad_s: an OLE step faster than this is a jump (an encoder slip) [rad/s].
+        jump_ole_rad_s: an OLE step faster than this is a jump [rad/s]: its offset state
+            becomes as uncertain as the step (without offset states the channel is held
+            faulty until consistent again).
         jump_accel_m_s2: a specific-force step larger than this is a jump [m/s² per step].
         accel_norm_range_m_s2: |f| outside this range is out of physics for an arm [m/s²].
         restart_after_s: after this long without a usable sample the next one restarts the
@@ -103,12 +124,15 @@ class EkfConfig:
     ole_sd_rad: float | tuple[float, float, float] = float(np.deg2rad(0.5))
     ole_slip_sd_m: float = 0.2e-3
     ole_slip_tau_s: float = 0.7
+    ole_offset_states: bool = True
     accel_sd: float = 0.3
     sta_sd_deg: float = 2.0
     sta_tau_s: float = 0.1
     root_accel_sd: float = 0.3
     root_accel_tau_s: float = 0.2
     prior_sd_frac: float = 1.0
+    prior_mean_deg: Mapping[str, float] | None = None
+    prior_sd_deg: Mapping[str, float] | None = None
     prior_window_s: float = 1.0
     prior_every: int = 10
     init_sd_q: float = float(np.deg2rad(10.0))
@@ -128,7 +152,11 @@ class EkfConfig:
     gate_prob: float = 1e-4
     max_rejects: int = 10
     recover_s: float = 0.5
+    recover_prob: float = 0.9
+    recover_max_sd_rad: float = float(np.deg2rad(3.0))
     stuck_ole_s: float = 0.3
+    stuck_ole_d2: float = 4.0
+    stuck_ole_long_s: float = 0.6
     stuck_accel_s: float = 0.2
     dead_node_s: float = 0.3
     jump_ole_rad_s: float = float(np.deg2rad(1000.0))
@@ -147,7 +175,8 @@ class EkfConfig:
                      "rest_ole_rate_rad_s", "rest_accel_m_s2", "rest_exit_ole_rad",
                      "rest_exit_accel_m_s2", "rest_rate_sd_rad_s", "rest_accel_sd_rad_s2",
                      "recover_s", "stuck_ole_s", "stuck_accel_s", "dead_node_s",
-                     "jump_ole_rad_s", "jump_accel_m_s2"):  # fmt: skip
+                     "jump_ole_rad_s", "jump_accel_m_s2", "recover_max_sd_rad",
+                     "stuck_ole_d2", "stuck_ole_long_s"):  # fmt: skip
             _check_values(name, getattr(self, name), zero_ok=False)
         for name in ("sta_sd_deg", "root_accel_sd", "fixed_lag_s", "ole_slip_sd_m",
                      "rest_walk_rad_sqrt_s", "rest_weak_sensitivity_m_s2"):  # fmt: skip
@@ -162,10 +191,11 @@ class EkfConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise OlearmError(f"EkfConfig.{name} must be an integer >= 1, got {v!r}")
-        if not isinstance(self.rest_detect, (bool, np.bool_)):
-            raise OlearmError(
-                f"EkfConfig.rest_detect must be True or False, got {self.rest_detect!r}"
-            )
+        for name in ("rest_detect", "ole_offset_states"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise OlearmError(
+                    f"EkfConfig.{name} must be True or False, got {getattr(self, name)!r}"
+                )
         _check_values("rest_hysteresis", self.rest_hysteresis, zero_ok=False)
         if self.rest_hysteresis < 1.0:
             raise OlearmError(f"EkfConfig.rest_hysteresis must be >= 1, got {self.rest_hysteresis}")
@@ -178,6 +208,10 @@ class EkfConfig:
             for method, floors in self.model_mismatch_deg.items():
                 for joint, v in floors.items():
                     _check_values(f"model_mismatch_deg[{method!r}][{joint!r}]", v, zero_ok=True)
+        if not 0.0 < self.recover_prob < 1.0:
+            raise OlearmError(
+                f"EkfConfig.recover_prob must be a probability in (0, 1), got {self.recover_prob!r}"
+            )
         if not 0.0 < self.gate_prob < 1.0:  # also refuses NaN
             raise OlearmError(
                 f"EkfConfig.gate_prob must be a probability in (0, 1), got {self.gate_prob!r}"

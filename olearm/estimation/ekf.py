@@ -49,6 +49,7 @@ class FilterRun:
             (:data:`~olearm.estimation.health.FLAG_BITS`).
         step_flags: per-step flags (n,) (:data:`~olearm.estimation.health.STEP_FLAGS`).
         rest: steps predicted with the rest model (n,) bool.
+        used: the channels each step's update used (n, n_channels) bool.
         x_prior, P_prior, P_post, F, F_rest: kept for the smoother when requested (the
             transition into step k is ``F_rest`` where ``rest[k]``, else ``F``).
         slip_sd: the OLE slip states' SD [rad] (empty without them).
@@ -71,6 +72,7 @@ class FilterRun:
     flags: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.uint8))
     step_flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
     rest: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    used: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), bool))
     x_prior: np.ndarray | None = None
     P_prior: np.ndarray | None = None
     P_post: np.ndarray | None = None
@@ -152,6 +154,7 @@ def run_ekf(
     dof = np.zeros(n, np.int64)
     rejected = np.zeros((n, len(layout)), bool)
     flags = np.zeros((n, len(layout)), np.uint8)
+    used = np.zeros((n, len(layout)), bool)
     step_flags = np.zeros(n, np.uint8)
     if keep_covariances:
         Xp = np.empty((n, nx))
@@ -179,6 +182,7 @@ def run_ekf(
         res = tracker.step(Z[i], readable[i], plausible[i], saturated[i], present[i])
         rejected[i] = res.rejected
         flags[i] = res.flags
+        used[i] = res.used
         step_flags[i] = res.step_flags
         innov[i, res.rows] = res.innovation[: res.rows.size]
         dof[i] = res.dof
@@ -209,7 +213,7 @@ def run_ekf(
     run = FilterRun(
         t, X, SD, innov, nis, dof, rejected, sat_skipped, implausible, restarted, layout
     )
-    run.flags, run.step_flags = flags, step_flags
+    run.flags, run.step_flags, run.used = flags, step_flags, used
     run.rest = (step_flags & STEP_FLAGS["rest"]) != 0
     if keep_covariances:
         run.x_prior, run.P_prior, run.P_post, run.F = Xp, Pp, Pu, tracker.fm.F

@@ -87,6 +87,7 @@ class FilterModel:
             layout,
             {"ole": np.asarray(cfg.ole_sd_rad, float), "accel": cfg.accel_sd},
             ole_slip=cfg.ole_slip_sd_m > 0,
+            ole_offset=bool(cfg.ole_offset_states),
         )
         self.n_sensor = layout.n_rows
         self.nx = 3 * nq + sum(m.n_aux for m in self.models)
@@ -96,6 +97,7 @@ class FilterModel:
             raise OlearmError("the arm EKF needs accelerometer channels")
         self.ole_idx = ole.joint_idx if ole is not None else np.zeros(0, np.int64)
         self.i_slip = ole.i_slip if ole is not None else slice(0, 0)
+        self.i_offset = ole.i_offset if ole is not None else slice(0, 0)
         self.ole_rows = layout.kind_rows("ole")
         self.accel_rows = layout.kind_rows("accel")
         self.sm = acc.sm
@@ -131,6 +133,9 @@ class FilterModel:
             ii = np.arange(self.i_slip.start, self.i_slip.stop)
             self.F[ii, ii] = phs
             self.Q[ii, ii] = np.maximum(self.slip_sd**2 * (1 - phs**2), tiny)
+        io = np.arange(self.i_offset.start, self.i_offset.stop)
+        self.F[io, io] = 1.0  # a constant; certain (tiny variance) until the encoder jumps
+        self.Q[io, io] = tiny
         self.F_rest, self.Q_rest = self._rest_process(cfg, dt)
         m = self.n_sensor + nq
         self.H0 = np.zeros((m, self.nx))
@@ -138,10 +143,16 @@ class FilterModel:
             model.set_constant_jacobian(self.H0[model.rows])
         self.H0[self.n_sensor + np.arange(nq), np.arange(nq)] = 1.0
         half = (arm.upper - arm.lower) / 2
-        self.prior_mean = np.clip(np.zeros(nq), arm.lower, arm.upper)
-        self.prior_sd = cfg.prior_sd_frac * half
+        mean = np.zeros(nq)
+        sd = cfg.prior_sd_frac * half
+        for j, v in (cfg.prior_mean_deg or {}).items():
+            mean[arm.joint_index(j)] = np.deg2rad(v)
+        for j, v in (cfg.prior_sd_deg or {}).items():
+            sd[arm.joint_index(j)] = np.deg2rad(v)
+        self.prior_mean = np.clip(mean, arm.lower, arm.upper)
+        self.prior_sd = sd
         self.prior_every = int(cfg.prior_every)
-        prior_var = (cfg.prior_sd_frac * half) ** 2 * (cfg.prior_window_s / (dt * cfg.prior_every))
+        prior_var = sd**2 * (cfg.prior_window_s / (dt * cfg.prior_every))
         self.R = np.concatenate([*(model.noise_var for model in self.models), prior_var])
         self.block_thr = np.array([chi2.ppf(1 - cfg.gate_prob, c.size) for c in layout.channels])
         self.P0_diag = np.concatenate(
@@ -152,6 +163,7 @@ class FilterModel:
                 np.full(n_sta, max(sta_var, 1e-12)),
                 np.full(3, max(root_var, 1e-12)),
                 np.maximum(self.slip_sd**2, 1e-12),
+                np.full(io.size, 1e-12),
             ]
         )
 

@@ -9,19 +9,39 @@ that fails is left out of the update and flagged; the flags are kept per step in
 flag        bit   meaning
 =========== ===== =================================================================
 gated       0x01  the innovation gate rejected the reading this step
-faulty      0x02  the gate rejected it ``max_rejects`` times in a row: declared faulty,
-                  left out (never forced in) until it passes the gate for ``recover_s``
+faulty      0x02  the gate rejected it ``max_rejects`` times in a row (an accelerometer),
+                  or it jumped (an OLE): declared faulty, left out (never forced in)
+                  until consistent with the prediction for ``recover_s`` (tested every
+                  step, tighter than the gate, and only where the prediction is narrow
+                  enough to tell: an OLE's innovation SD under ``recover_max_sd_rad`` or
+                  a quarter of the jump that put it out)
 stuck       0x04  the reading has not changed for ``stuck_ole_s`` (an OLE, while the
-                  arm moves) or ``stuck_accel_s`` (an accelerometer, whose noise moves
-                  it every sample): left out while it stays unchanged
-jump        0x08  a step no arm makes: an OLE faster than ``jump_ole_rad_s`` (an
-                  encoder slip: the channel is then held faulty until it is
-                  consistent again), a specific force changing by ``jump_accel_m_s2``
-                  in one step (that sample is left out)
+                  arm moves and the model puts the joint elsewhere, or for
+                  ``stuck_ole_long_s`` while the arm moves) or
+                  ``stuck_accel_s`` (an accelerometer, whose noise moves it every
+                  sample): left out until it changes (also through a rest)
+jump        0x08  a step faster than ``jump_ole_rad_s`` on an OLE (held out until the
+                  next reading tells: back at the old level, a spike, nothing more; at
+                  the new level, a slipped strip or a joint that really moved that
+                  fast: the encoder's offset state
+                  becomes as uncertain as the step, and the accelerometers resolve it
+                  where they see the joint; the SD says so where they do not), a
+                  specific force changing by ``jump_accel_m_s2`` in one step (that
+                  sample is left out)
 implausible 0x10  a reading no arm gives: an OLE angle beyond its joint's limits by
                   more than 30°, |f| outside ``accel_norm_range_m_s2``
 saturated   0x20  the accelerometer hit its rail
 dead        0x40  the node has been silent for ``dead_node_s``
+reanchored  0x80  an OLE that passes its own checks (not stuck, no jump, plausible)
+                  failed the gate ``max_rejects`` times in a row: the state, not the
+                  encoder, has drifted (on real motion of six subjects every such case
+                  was the state: the accelerometers' model mismatch pulling a joint they
+                  barely see), so the joint is re-anchored on the encoder; or two
+                  accelerometers or more were declared faulty at once: they agree with
+                  each other and not with the state, so the filter restarts from the
+                  sample's static fit (the step is flagged ``restarted``); or an
+                  encoder the start could not read (absent in the first sample) arrives
+                  and fails the gate: the start was a guess, so it starts again with it
 =========== ===== =================================================================
 
 Per step there are also global flags (``STEP_FLAGS``): ``rest`` (the arm at rest),
@@ -34,12 +54,15 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from scipy.stats import chi2
 
 from olearm.estimation.config import EkfConfig
 from olearm.sensors.channels import ChannelLayout
 
 __all__ = [
     "FLAG_BITS",
+    "OUT_BITS",
+    "REANCHOR_MAX_UNCHANGED",
     "STEP_FLAGS",
     "SensorHealth",
     "describe_flags",
@@ -55,10 +78,18 @@ FLAG_BITS: dict[str, int] = {
     "implausible": 0x10,
     "saturated": 0x20,
     "dead": 0x40,
+    "reanchored": 0x80,
 }
 """Per-channel fault flags (see the module docstring)."""
+
+OUT_BITS = FLAG_BITS["faulty"] | FLAG_BITS["stuck"] | FLAG_BITS["implausible"] | FLAG_BITS["dead"]
+"""The flags that put a channel out for longer than a sample (a single dropout, gated or
+saturated sample is not a sensor lost: the covariance already says what it costs)."""
 STEP_FLAGS: dict[str, int] = {"rest": 0x01, "restarted": 0x02}
 """Per-step flags."""
+REANCHOR_MAX_UNCHANGED = 5
+"""An OLE is only re-anchored on if its reading changed within this many steps (one that
+does not move while the state does may be stuck: it waits for the stuck check)."""
 
 
 def describe_flags(flags: np.ndarray, layout: ChannelLayout) -> list[str]:
@@ -92,6 +123,15 @@ def screen_kernel(
     faulty: np.ndarray,
     passes: np.ndarray,
     stuck_steps: np.ndarray,
+    stuck_long: int,
+    last_d2: np.ndarray,
+    stuck_ole_d2: float,
+    jump_size: np.ndarray,
+    stuck_on: np.ndarray,
+    jumped: np.ndarray,
+    pending: np.ndarray,
+    pre: np.ndarray,
+    ole_offsets: bool,
     dead_steps: int,
     jump_ole: float,
     jump_acc: float,
@@ -104,6 +144,8 @@ def screen_kernel(
     n = offsets.size
     for i in range(n):
         f = 0
+        hold = False
+        jumped[i] = 0.0
         silent[i] = 0 if node_present[i] else silent[i] + 1
         if silent[i] >= dead_steps:
             f |= 0x40
@@ -111,7 +153,7 @@ def screen_kernel(
             f |= 0x20
         if readable[i] and not plausible[i]:
             f |= 0x10
-        if readable[i]:
+        if readable[i] and plausible[i]:  # an impossible reading is not one of the arm
             o, m = offsets[i], sizes[i]
             fresh = True
             same = True
@@ -125,35 +167,69 @@ def screen_kernel(
                 d2 += d * d
             same = same and fresh
             unchanged[i] = unchanged[i] + 1 if same else 0
-            if fresh and not same and plausible[i]:
+            if fresh and not same:
                 if kind_ole[i]:
                     big = np.sqrt(d2) > jump_ole * (1 + last_age[i])
                 else:
                     big = np.sqrt(d2) > jump_acc
-                if big:  # an encoder that slipped stays out until consistent again
+                if kind_ole[i] and ole_offsets and pending[i]:
+                    # after a jump: back at the old level (a spike), or staying (a slip)
+                    dp = 0.0
+                    for r in range(m):
+                        dp += (z[o + r] - pre[o + r]) ** 2
+                    dp = np.sqrt(dp)
+                    if dp < np.sqrt(d2):  # nearer the old level than the new
+                        pending[i] = False
+                    elif not big:
+                        pending[i] = False
+                        jumped[i] = dp
+                        f |= 0x08
+                    else:
+                        f |= 0x08
+                        hold = True
+                elif big:
                     f |= 0x08
                     if kind_ole[i]:
-                        faulty[i] = True
-                        passes[i] = 0
-            if not kind_ole[i] and plausible[i]:
+                        if ole_offsets:  # held out until the next reading tells which
+                            pending[i] = True
+                            for r in range(m):
+                                pre[o + r] = last[o + r]
+                            hold = True
+                        else:  # no offset to carry it: out until consistent
+                            if not faulty[i]:
+                                jump_size[i] = np.sqrt(d2)
+                            faulty[i] = True
+                            passes[i] = 0
+            elif kind_ole[i] and pending[i] and same:
+                pending[i] = False  # the new level confirmed
+                dp = 0.0
+                for r in range(m):
+                    dp += (z[o + r] - pre[o + r]) ** 2
+                jumped[i] = np.sqrt(dp)
+            if not kind_ole[i]:
                 nn = 0.0
                 for r in range(m):
                     nn += z[o + r] * z[o + r]
                 nn = np.sqrt(nn)
                 if nn < norm_lo or nn > norm_hi:
                     f |= 0x10
-            if unchanged[i] >= stuck_steps[i] and (not kind_ole[i] or not at_rest):
-                f |= 0x04
+            if unchanged[i] == 0:
+                stuck_on[i] = False
+            elif unchanged[i] >= stuck_steps[i]:
+                seen = last_d2[i] > stuck_ole_d2 or unchanged[i] >= stuck_long
+                if not kind_ole[i] or (not at_rest and seen) or stuck_on[i]:
+                    f |= 0x04
+                    stuck_on[i] = True
             for r in range(m):
                 last[o + r] = z[o + r]
             last_age[i] = 0
-        else:
+        else:  # a missing sample neither changes nor confirms a reading
             last_age[i] += 1
-            unchanged[i] = 0
         if faulty[i]:
             f |= 0x02
         flags[i] = f
-        use[i] = readable[i] and plausible[i] and (f & 0x1E) == 0
+        out = 0x16 if kind_ole[i] and ole_offsets else 0x1E  # a jump its offset carries
+        use[i] = readable[i] and plausible[i] and (f & out) == 0 and not hold
 
 
 @njit(cache=True)
@@ -162,18 +238,27 @@ def judge_kernel(
     rejected: np.ndarray,
     d2: np.ndarray,
     thr: np.ndarray,
+    recover_thr: np.ndarray,
+    informative: np.ndarray,
     rejects: np.ndarray,
     passes: np.ndarray,
     faulty: np.ndarray,
+    last_d2: np.ndarray,
+    jump_size: np.ndarray,
+    kind_ole: np.ndarray,
+    unchanged: np.ndarray,
     max_rejects: int,
     recover: int,
     newly: np.ndarray,
+    reanchor: np.ndarray,
 ) -> None:
     """The innovation state machine of one step (:meth:`SensorHealth.judge`), in place."""
     for i in range(tested.size):
         newly[i] = False
+        reanchor[i] = False
         if not tested[i]:
             continue
+        last_d2[i] = d2[i]
         failed = rejected[i] or d2[i] > thr[i]
         if failed:
             rejects[i] += 1
@@ -181,15 +266,24 @@ def judge_kernel(
         else:
             rejects[i] = 0
             if faulty[i]:
-                passes[i] += 1
+                if d2[i] <= recover_thr[i] and informative[i]:
+                    passes[i] += 1
+                else:
+                    passes[i] = 0
         if not faulty[i] and rejects[i] >= max_rejects:
-            faulty[i] = True
-            newly[i] = True
-            passes[i] = 0
+            if kind_ole[i]:  # its own checks passed: the state left the encoder
+                if unchanged[i] < REANCHOR_MAX_UNCHANGED:  # (a still reading may be stuck)
+                    reanchor[i] = True
+                rejects[i] = 0
+            else:
+                faulty[i] = True
+                newly[i] = True
+                passes[i] = 0
         elif faulty[i] and passes[i] >= recover:
             faulty[i] = False
             passes[i] = 0
             rejects[i] = 0
+            jump_size[i] = 0.0
 
 
 class SensorHealth:
@@ -213,6 +307,11 @@ class SensorHealth:
         self.node = np.asarray(node_of_channel, np.int64)
         self.max_rejects = int(cfg.max_rejects)
         self.recover = max(1, round(cfg.recover_s / dt))
+        self.recover_thr = np.array([chi2.ppf(cfg.recover_prob, c.size) for c in layout.channels])
+        self.stuck_ole_d2 = float(cfg.stuck_ole_d2)
+        self.stuck_long = max(2, round(cfg.stuck_ole_long_s / dt))
+        self.ole_offsets = bool(cfg.ole_offset_states)
+
         self.stuck_steps = np.where(
             self.kind_ole,
             max(2, round(cfg.stuck_ole_s / dt)),
@@ -231,6 +330,13 @@ class SensorHealth:
         self.rejects = np.zeros(n, np.int64)
         self.passes = np.zeros(n, np.int64)
         self.faulty = np.zeros(n, bool)
+        self.last_d2 = np.zeros(n)
+        self.jump_size = np.zeros(n)
+        self.stuck_on = np.zeros(n, bool)
+        self.jumped = np.zeros(n)
+        self.pending = np.zeros(n, bool)
+        self.pre = np.full(self.layout.n_rows, np.nan)
+        self.reanchor = np.zeros(n, bool)
         self.unchanged = np.zeros(n, np.int64)
         self.silent = np.zeros(n, np.int64)
         self.last = np.full(self.layout.n_rows, np.nan)
@@ -238,6 +344,15 @@ class SensorHealth:
         self._use = np.zeros(n, bool)
         self._flags = np.zeros(n, np.uint8)
         self._newly = np.zeros(n, bool)
+
+    def clear(self, which: np.ndarray) -> None:
+        """Declare channels healthy again (the filter restarted: their failures were the
+        state's)."""
+        self.faulty[which] = False
+        self.rejects[which] = 0
+        self.passes[which] = 0
+        self.jump_size[which] = 0.0
+        self.stuck_on[which] = False
 
     def screen(
         self,
@@ -280,6 +395,15 @@ class SensorHealth:
             self.faulty,
             self.passes,
             self.stuck_steps,
+            self.stuck_long,
+            self.last_d2,
+            self.stuck_ole_d2,
+            self.jump_size,
+            self.stuck_on,
+            self.jumped,
+            self.pending,
+            self.pre,
+            self.ole_offsets,
             self.dead_steps,
             self.jump_ole,
             self.jump_acc,
@@ -291,7 +415,12 @@ class SensorHealth:
         return self._use, self._flags
 
     def judge(
-        self, tested: np.ndarray, rejected: np.ndarray, d2: np.ndarray, thr: np.ndarray
+        self,
+        tested: np.ndarray,
+        rejected: np.ndarray,
+        d2: np.ndarray,
+        thr: np.ndarray,
+        informative: np.ndarray | None = None,
     ) -> np.ndarray:
         """The innovation state machine, after the update.
 
@@ -301,6 +430,8 @@ class SensorHealth:
             d2: each tested channel's squared Mahalanobis distance (n_channels,), including
                 those left out as faulty (tested against the prediction alone).
             thr: each channel's gate threshold (n_channels,).
+            informative: channels whose prediction is narrow enough for a pass to count
+                toward recovery (n_channels,); all if None.
 
         Returns:
             The channels newly declared faulty (n_channels,) (a view, as in
@@ -311,11 +442,18 @@ class SensorHealth:
             rejected,
             d2,
             thr,
+            self.recover_thr,
+            np.ones(len(self.layout), bool) if informative is None else informative,
             self.rejects,
             self.passes,
             self.faulty,
+            self.last_d2,
+            self.jump_size,
+            self.kind_ole,
+            self.unchanged,
             self.max_rejects,
             self.recover,
             self._newly,
+            self.reanchor,
         )
         return self._newly

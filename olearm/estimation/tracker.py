@@ -34,13 +34,16 @@ from olearm.estimation.rest import RestDetector
 from olearm.estimation.start import initial_fit
 from olearm.sensors.channels import DEFAULT_LAYOUT, ChannelLayout
 
-__all__ = ["OLE_PLAUSIBLE_MARGIN_DEG", "EkfTracker", "StepResult"]
+__all__ = ["OFFSET_FLOOR_FRACTION", "OLE_PLAUSIBLE_MARGIN_DEG", "EkfTracker", "StepResult"]
 
+OFFSET_FLOOR_FRACTION = 0.1
+"""After an OLE jumps by J, its offset's SD stays at least this fraction of J."""
 OLE_PLAUSIBLE_MARGIN_DEG = 30.0
 """An OLE angle further than this beyond its joint's limits is a fault, not used [deg]."""
 
 _GATED = np.uint8(FLAG_BITS["gated"])
 _FAULTY = np.uint8(FLAG_BITS["faulty"])
+_REANCHORED = np.uint8(FLAG_BITS["reanchored"])
 _NOT_TESTABLE = np.uint8(FLAG_BITS["stuck"] | FLAG_BITS["jump"] | FLAG_BITS["implausible"])
 
 
@@ -58,6 +61,7 @@ class StepResult:
         flags: per-channel fault flags of the step (n_channels,) uint8
             (:data:`~olearm.estimation.health.FLAG_BITS`; set by :meth:`EkfTracker.step`).
         step_flags: per-step flags (:data:`~olearm.estimation.health.STEP_FLAGS`).
+        used: the channels the update used (n_channels,) (set by :meth:`EkfTracker.step`).
     """
 
     x: np.ndarray
@@ -68,6 +72,7 @@ class StepResult:
     rejected: np.ndarray
     flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
     step_flags: int = 0
+    used: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
 
 class EkfTracker:
@@ -117,6 +122,7 @@ class EkfTracker:
         self._prior_bit = 1 << len(self.layout)
         self._test_shift = len(self.layout) + 1
         self._ole_channels = self.layout.kind_indices("ole")
+        self._ole_seen = np.zeros(len(self._ole_channels), bool)
         self._acc_channels = self.layout.kind_indices("accel")
         ra = cfg.restart_after_s
         self.restart_steps = int(np.ceil(ra / dt - 1e-9)) if np.isfinite(ra) else 2**62
@@ -150,6 +156,16 @@ class EkfTracker:
         self.x_prior: np.ndarray = np.zeros(fm.nx)
         self.P_prior: np.ndarray = np.diag(fm.P0_diag)
         self.rest_used = False
+        self._informative_buf = np.ones(len(self.layout), bool)
+        self._all_channels = np.ones(len(self.layout), bool)
+        self._offset_floor = np.zeros(len(self._ole_channels))
+        self._acc_mask = np.zeros(len(self.layout), bool)
+        self._acc_mask[self._acc_channels] = True
+        flat = [fm.ole_idx * (fm.nx + 1)]  # the diagonal of P, flattened: angle, slip
+        if fm.slip_sd.size:
+            flat.append(np.arange(fm.nx)[fm.i_slip] * (fm.nx + 1))
+        self._ole_var_flat = np.stack(flat)
+        self._ole_R = fm.R[fm.ole_rows].copy()
 
     def warm_up(self) -> None:
         """Load the compiled kernels now (the first call otherwise costs ~0.2 s: a live
@@ -168,10 +184,12 @@ class EkfTracker:
         weak_joints(H[self.fm.accel_rows], np.ones(3, np.bool_), self._weak_candidates, 1.0)
         schmidt_restore(x.copy(), P0.copy(), x, P0, self._weak_candidates[:0])
         nl = len(self.layout)
-        SensorHealth(self.layout, self.cfg, 0.01, np.zeros(nl, np.int64)).screen(
+        health = SensorHealth(self.layout, self.cfg, 0.01, np.zeros(nl, np.int64))
+        health.screen(
             np.zeros(self.layout.n_rows), np.zeros(nl, bool), np.zeros(nl, bool),
             np.zeros(nl, bool), np.zeros(len(MODULES), bool), False,
         )  # fmt: skip
+        health.judge(np.zeros(nl, bool), np.zeros(nl, bool), np.zeros(nl), np.ones(nl))
         if self.rest_detector is not None:
             RestDetector(1, 1, 0.01, 0.05, 1.0, 1.0, 1.3, 1.0, 1.0).step(
                 np.zeros(1), np.ones(1, bool), np.zeros((1, 3)), np.ones(1, bool)
@@ -231,6 +249,8 @@ class EkfTracker:
         self.x_prior, self.P_prior = self.x.copy(), P0.copy()
         self.started = True
         self.steps = 0
+        self._offset_floor = np.zeros(len(self._ole_channels))
+        self._ole_seen = usable[self.fm.ole_rows].copy()
         self._skip_predict = True
         if self.rest_detector is not None:
             self.rest_detector.reset()
@@ -331,6 +351,61 @@ class EkfTracker:
         nis = res.nis if res.dof else float("nan")
         return StepResult(xs, res.innovation, lay.idx[: lay.n_meas], nis, res.dof, rej), d2
 
+    def _widen_offsets(self, jumped: np.ndarray) -> None:
+        """An OLE jumped by J [rad]: its offset state's variance grows by J² (capped at π²),
+        and never falls below (:data:`OFFSET_FLOOR_FRACTION` of the jumps)² again: the
+        accelerometers that resolve it have errors of their own that do not average out."""
+        fm, P = self.fm, self.kf.P
+        offsets = np.arange(fm.nx)[fm.i_offset]
+        for k, c in enumerate(self._ole_channels):
+            if jumped[c] > 0:
+                o = offsets[k]
+                P[o, o] = min(P[o, o] + jumped[c] ** 2, np.pi**2)
+                self._offset_floor[k] = min(
+                    np.hypot(self._offset_floor[k], OFFSET_FLOOR_FRACTION * jumped[c]), np.pi
+                )
+        self.P_prior = P
+
+    def _keep_offset_floor(self) -> None:
+        P = self.kf.P
+        for k, o in enumerate(np.arange(self.fm.nx)[self.fm.i_offset]):
+            gap = self._offset_floor[k] ** 2 - P[o, o]
+            if gap > 0:
+                P[o, o] += gap
+
+    def _reanchor(self, z: np.ndarray, which: np.ndarray) -> None:
+        """Put the joints of the OLE channels ``which`` back on their readings: angle =
+        reading minus slip, their angle, rate and acceleration uncorrelated with the rest
+        and as uncertain as at a start (the angle as the encoder's noise)."""
+        fm, kf, nq = self.fm, self.kf, self.arm.nq
+        x, P = kf.x[:, 0], kf.P
+        init = fm.P0_diag
+        for c in np.flatnonzero(which):
+            k = int(np.flatnonzero(self._ole_channels == c)[0])
+            j = int(fm.ole_idx[k])
+            slip = int(np.arange(fm.nx)[fm.i_slip][k]) if fm.slip_sd.size else None
+            reading = z[fm.ole_rows][k]
+            x[j] = reading - (x[slip] if slip is not None else 0.0)
+            if fm.i_offset.stop > fm.i_offset.start:
+                x[j] -= x[fm.i_offset.start + k]
+            for s_ in (j, nq + j, 2 * nq + j):
+                P[s_, :] = 0.0
+                P[:, s_] = 0.0
+                P[s_, s_] = init[s_]
+            P[j, j] = fm.R[fm.ole_rows][k] + (P[slip, slip] if slip is not None else 0.0)
+        clamp_to_limits(x, self.arm.lower, self.arm.upper)
+
+    def _informative(self) -> np.ndarray:
+        """Channels whose prediction is narrow enough to tell a consistent reading: an OLE
+        whose innovation SD is below ``recover_max_sd_rad`` or a quarter of the jump that
+        put it out; every other channel."""
+        out = self._informative_buf
+        diag = self.P_prior.ravel()[self._ole_var_flat]  # (1 or 2, n_ole)
+        ole_var = diag.sum(axis=0) + self._ole_R
+        thr = np.maximum(self.cfg.recover_max_sd_rad, self.health.jump_size[self._ole_channels] / 4)
+        out[self._ole_channels] = ole_var < thr**2
+        return out
+
     def step(
         self,
         z: np.ndarray,
@@ -378,16 +453,47 @@ class EkfTracker:
             rest = False
         else:
             self.predict(rest)
+        if health.ole_offsets and health.jumped.any():
+            self._widen_offsets(health.jumped)
         self._silent = 0 if any_use else self._silent + 1
         self._rest = rest
-        test = health.faulty & readable & plausible & ((flags & _NOT_TESTABLE) == 0)
+        test: np.ndarray | None = None
+        if health.faulty.any():
+            test = health.faulty & readable & plausible & ((flags & _NOT_TESTABLE) == 0)
         res, d2 = self.update(z, use, rest=rest, test=test)
-        tested = np.isfinite(d2)
-        newly = health.judge(tested, res.rejected, np.nan_to_num(d2), self.fm.block_thr)
+        if self._offset_floor.any():
+            self._keep_offset_floor()
+        informative = self._informative() if test is not None else self._all_channels
+        newly = health.judge(d2 == d2, res.rejected, d2, self.fm.block_thr, informative)
         flags = flags.copy()
         flags[res.rejected] |= _GATED
         flags[newly | health.faulty] |= _FAULTY
+        if health.reanchor.any():
+            self._reanchor(z, health.reanchor)
+            flags[health.reanchor] |= _REANCHORED
+        first = use[self._ole_channels] & ~self._ole_seen
+        if first.any():  # an encoder the start could not read: the start was a guess
+            self._ole_seen |= first
+            late = np.zeros(len(self.layout), bool)
+            late[self._ole_channels[first]] = True
+            late &= res.rejected
+            if late.any():  # and the guess was wrong: start again, with it
+                self.start(z, use)
+                self._skip_predict = False
+                flags[late] = (flags[late] & ~_GATED) | _REANCHORED
+                step_flags |= STEP_FLAGS["restarted"]
+        lost = (
+            health.faulty & self._acc_mask & readable & plausible & ((flags & _NOT_TESTABLE) == 0)
+        )
+        if np.count_nonzero(lost) >= 2:  # the modules agree with each other, not with the state
+            health.clear(lost)
+            self.start(z, use | lost)
+            self._skip_predict = False
+            flags[lost] = (flags[lost] & ~_FAULTY) | _REANCHORED
+            step_flags |= STEP_FLAGS["restarted"]
         if rest:
             step_flags |= STEP_FLAGS["rest"]
         res.flags, res.step_flags = flags, step_flags
+        res.used = use & ~res.rejected
+        res.x = self.kf.x[:, 0]  # a restart above replaced the state
         return res

@@ -16,7 +16,7 @@ from olearm.errors import OlearmError, UnknownNameError
 from olearm.estimation.config import EkfConfig
 from olearm.estimation.ekf import FilterRun, run_ekf
 from olearm.estimation.estimate import Estimate
-from olearm.estimation.health import FLAG_BITS
+from olearm.estimation.health import FLAG_BITS, OUT_BITS
 from olearm.estimation.lag_window import SMOOTHER_WINDOW_STEPS
 from olearm.estimation.methods import METHODS
 from olearm.estimation.uncertainty import ReportedSd
@@ -100,10 +100,11 @@ def track_measurements(
         x, sd = run.x_smooth, run.sd_smooth
     q = x[:, :nq].copy()
     reported = ReportedSd.build(trust, method, cfg.model_mismatch_deg)
+    accel_out = (run.flags[:, run.layout.kind_indices("accel")] & OUT_BITS) != 0
     return Estimate(
         t=run.t,
         q=q,
-        q_sd=reported.joint_sd(q, sd[:, :nq]),
+        q_sd=reported.joint_sd(q, sd[:, :nq], accel_out),
         qd=x[:, nq : 2 * nq].copy(),
         joint_names=arm.joint_names,
         method=method,

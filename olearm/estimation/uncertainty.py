@@ -8,6 +8,8 @@ each joint's variance, in quadrature (:class:`ReportedSd`):
   an OLE joint's offset SD σ₀ and gain SD σ_g give σ₀² + (σ_g q)²; a joint resolved by
   gravity gets the mounting SD of the first module past it (a module turned by δ on its
   segment turns the static solution of that joint by about δ);
+* with an accelerometer module out, a factor on the filter's SD of the joints it helped to
+  see (:data:`DEGRADED_SD_FACTOR`);
 * the model's mismatch with a real arm (soft tissue, the joint model, the truth's own
   limits), a floor per method and joint measured on real motion of the UE-ADL subjects,
   leave-one-subject-out (:data:`MODEL_MISMATCH_FLOOR_DEG`; ``olearm bench`` fits and
@@ -23,45 +25,83 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from olearm.arm.spec import JOINT_NAMES, JOINTS, OLE_JOINTS, SEGMENT_END_JOINT, SENSOR_PLACEMENTS
+from olearm.arm.spec import (
+    JOINT_NAMES,
+    JOINTS,
+    OLE_JOINTS,
+    SEGMENT_END_JOINT,
+    SENSOR_FRAMES,
+    SENSOR_PLACEMENTS,
+)
 from olearm.calibration.uncertainty import CalibrationUncertainty
 from olearm.errors import OlearmError, UnknownNameError
 
-__all__ = ["MODEL_MISMATCH_FLOOR_DEG", "ReportedSd", "first_module_past"]
+__all__ = ["DEGRADED_SD_FACTOR", "MODEL_MISMATCH_FLOOR_DEG", "ReportedSd", "first_module_past"]
 
 MODEL_MISMATCH_FLOOR_DEG: dict[str, dict[str, float]] = {
     "ekf": {
         "shoulder_plane": 0.0,
         "shoulder_elevation": 0.0,
         "shoulder_rotation": 0.0,
-        "elbow_flexion": 0.29,
-        "forearm_pronation": 1.94,
-        "wrist_flexion": 0.13,
-        "wrist_deviation": 0.0,
+        "elbow_flexion": 0.0,
+        "forearm_pronation": 2.21,
+        "wrist_flexion": 0.46,
+        "wrist_deviation": 0.7,
     },
     "fixed_lag": {
         "shoulder_plane": 0.0,
         "shoulder_elevation": 0.0,
         "shoulder_rotation": 0.0,
-        "elbow_flexion": 0.38,
-        "forearm_pronation": 1.63,
-        "wrist_flexion": 0.32,
-        "wrist_deviation": 0.0,
+        "elbow_flexion": 0.0,
+        "forearm_pronation": 1.47,
+        "wrist_flexion": 0.49,
+        "wrist_deviation": 1.79,
     },
     "smoother": {
-        "shoulder_plane": 0.04,
-        "shoulder_elevation": 0.0,
-        "shoulder_rotation": 0.0,
-        "elbow_flexion": 0.46,
-        "forearm_pronation": 1.43,
-        "wrist_flexion": 0.35,
-        "wrist_deviation": 0.40,
+        "shoulder_plane": 0.0,
+        "shoulder_elevation": 0.44,
+        "shoulder_rotation": 1.23,
+        "elbow_flexion": 0.0,
+        "forearm_pronation": 1.58,
+        "wrist_flexion": 0.47,
+        "wrist_deviation": 2.38,
     },
 }
 """Per method and joint, the model-mismatch SD added to the reported SD [deg]: the smallest
-value that puts 92 % of the errors within ±2σ on real motion of the UE-ADL subjects
-(``olearm bench --only ue_adl_loso`` fits it on all six and reports how a fit on five
-does on the sixth)."""
+value that puts 95 % of the errors within ±2σ on real motion of the six UE-ADL subjects
+(all 120 right-arm trials; ``olearm bench --ue-adl-loso`` fits it on all six, as here, and
+scores each subject with the floor fitted on the other five)."""
+
+
+DEGRADED_SD_FACTOR: dict[str, dict[str, dict[str, float]]] = {
+    "ekf": {
+        "upper_arm_sensor": {"shoulder_elevation": 1.45},
+        "forearm_sensor": {"forearm_pronation": 1.1},
+    },
+    "fixed_lag": {
+        "upper_arm_sensor": {"shoulder_elevation": 1.5},
+        "forearm_sensor": {"forearm_pronation": 1.2, "wrist_deviation": 1.15},
+    },
+    "smoother": {
+        "upper_arm_sensor": {
+            "shoulder_plane": 3.4,
+            "shoulder_elevation": 2.75,
+            "shoulder_rotation": 2.35,
+            "forearm_pronation": 1.75,
+        },
+        "forearm_sensor": {
+            "elbow_flexion": 1.45,
+            "forearm_pronation": 2.15,
+            "wrist_deviation": 2.1,
+        },
+    },
+}
+"""Per method, per module and joint: the factor on the filter's SD while that module's
+accelerometer is out (dead, faulty, stuck, out of physics): with a module missing, the
+joints it helped to see are seen through the others, more non-linearly, and the covariance
+is too sure of itself (the smoother's most). Measured on simulated faults of the protocol
+(frozen, zeroed and dead modules, 6 trials, 92 % of the errors within ±2σ afterwards);
+``olearm bench`` checks them on real motion. Joints not named: 1."""
 
 
 def first_module_past(joint: str) -> str:
@@ -84,11 +124,14 @@ class ReportedSd:
         offset_var: constant variance per joint [rad²] (nq,): OLE offsets, mountings.
         gain_var: variance per joint proportional to the angle squared (nq,): OLE gains.
         floor: model-mismatch SD per joint [rad] (nq,).
+        degraded: factor on the filter's SD per accelerometer module out and joint
+            (n_modules, nq), modules as :data:`~olearm.arm.spec.SENSOR_FRAMES`.
     """
 
     offset_var: np.ndarray
     gain_var: np.ndarray
     floor: np.ndarray
+    degraded: np.ndarray | None = None
 
     @classmethod
     def build(
@@ -126,11 +169,23 @@ class ReportedSd:
         floor = np.deg2rad([float(per_joint.get(j, 0.0)) for j in JOINT_NAMES])
         if not np.all(np.isfinite(floor) & (floor >= 0)):
             raise OlearmError(f"model-mismatch floors must be >= 0 deg, got {per_joint}")
-        return cls(offset_var, gain_var, floor)
+        degraded = np.ones((len(SENSOR_FRAMES), nq))
+        for m, frame in enumerate(SENSOR_FRAMES):
+            for j, c in DEGRADED_SD_FACTOR.get(key, {}).get(frame, {}).items():
+                degraded[m, JOINT_NAMES.index(j)] = c
+        return cls(offset_var, gain_var, floor, degraded)
 
-    def joint_sd(self, q: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    def joint_sd(
+        self, q: np.ndarray, sd: np.ndarray, accel_out: np.ndarray | None = None
+    ) -> np.ndarray:
         """The reported SDs [rad] (..., nq) for the filter's joint SDs ``sd`` [rad] at the
-        estimated angles ``q`` [rad] (both (..., nq))."""
+        estimated angles ``q`` [rad] (both (..., nq)), with ``accel_out`` (..., n_modules)
+        the accelerometer modules out at each step (:data:`DEGRADED_SD_FACTOR`)."""
         q = np.asarray(q, float)
+        sd = np.asarray(sd, float)
+        if accel_out is not None and self.degraded is not None:
+            out = np.asarray(accel_out, bool)
+            factor = np.where(out[..., :, None], self.degraded, 1.0).max(axis=-2)
+            sd = sd * factor
         var = np.square(sd) + self.offset_var + self.gain_var * np.square(q)
         return np.sqrt(var + np.square(self.floor))

@@ -8,6 +8,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,32 +16,87 @@ from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
 from olearm.estimation.angles import angles_header, format_angle_rows
 from olearm.live.tracker import LiveEstimate, LiveTracker
+from olearm.sensors.channels import DEFAULT_LAYOUT
+
+if TYPE_CHECKING:
+    from olearm.network.faults import FaultConfig
 
 __all__ = [
     "AnglesWriter",
+    "LatencyStats",
     "run_live",
 ]
 
 
 class AnglesWriter:
-    """Appends live estimates to a CSV (``t,<joint>_deg...,<joint>_sd_deg...``), flushed
-    per row so a crash loses nothing already estimated."""
+    """Appends live estimates to a CSV (``t,<joint>_deg...,<joint>_sd_deg...,rest,
+    flags_<channel>...``, as offline: :mod:`olearm.estimation.angles`), flushed per row so a
+    crash loses nothing already estimated."""
 
-    def __init__(self, path: str | Path, joint_names: tuple[str, ...]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        channel_names: tuple[str, ...] = DEFAULT_LAYOUT.names,
+    ) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise OlearmError(f"{self.path} exists; refusing to overwrite live output")
         self._fh = open(self.path, "w", buffering=1, encoding="utf-8")
-        self._fh.write(angles_header(joint_names))
+        self._fh.write(angles_header(joint_names, True, channel_names))
 
     def write(self, est: LiveEstimate) -> None:
         """Append one estimate."""
-        self._fh.write(format_angle_rows(np.array([est.t]), est.q[None], est.q_sd[None]))
+        self._fh.write(
+            format_angle_rows(
+                np.array([est.t]),
+                est.q[None],
+                est.q_sd[None],
+                np.array([est.rest]),
+                est.flags[None],
+            )
+        )
         self._fh.flush()
 
     def close(self) -> None:
         """Close the file."""
         self._fh.close()
+
+
+class LatencyStats:
+    """Latencies in a fixed-size histogram (0.05 ms bins up to 2 s, overflow counted): the
+    percentiles of an hours-long run without a list that grows with it."""
+
+    BIN_MS = 0.05
+    TOP_MS = 2000.0
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(int(self.TOP_MS / self.BIN_MS) + 1, np.int64)
+        self.n = 0
+        self.lo = np.inf
+        self.hi = -np.inf
+
+    def append(self, seconds: float) -> None:
+        """Add one latency [s] (NaN ignored)."""
+        ms = seconds * 1e3
+        if not np.isfinite(ms):
+            return
+        self.counts[min(max(int(ms / self.BIN_MS), 0), self.counts.size - 1)] += 1
+        self.n += 1
+        self.lo, self.hi = min(self.lo, ms), max(self.hi, ms)
+
+    def summary(self) -> dict[str, float]:
+        """n, min, p50, p95, p99, max [ms] (percentiles to the bin's upper edge); {} if
+        empty."""
+        if not self.n:
+            return {}
+        cum = np.cumsum(self.counts)
+        out = {"n": float(self.n), "min": float(self.lo)}
+        for p in (50, 95, 99):
+            k = int(np.searchsorted(cum, p / 100 * self.n))
+            out[f"p{p}"] = float(min((k + 1) * self.BIN_MS, self.hi))
+        out["max"] = float(self.hi)
+        return out
 
 
 def run_live(
@@ -57,6 +113,7 @@ def run_live(
     stop: object | None = None,
     max_replies: int | None = None,
     lag_s: float = 0.0,
+    faults: FaultConfig | None = None,
 ) -> dict[str, object]:
     """Poll the network, track every cycle, write the recording and the angles as they come.
 
@@ -73,10 +130,13 @@ def run_live(
         stop: a threading.Event that ends the run.
         max_replies: stop after this many replies.
         lag_s: show each cycle this much later, fixed-lag smoothed (see LiveTracker).
+        faults: what the simulated network does wrong (``simulate`` only).
 
     Returns:
         Summary: cycles, replies, latency percentiles [ms] (host receipt -> estimate, and
-        node sample -> estimate when simulated), the client's link statistics.
+        node sample -> estimate when simulated; from fixed-size histograms, so an hours-long
+        run keeps no per-cycle list), cycles with a fault flag per channel, the client's
+        link statistics.
     """
     from olearm._files import atomic_write_text
     from olearm.network import NetworkClient, RecordingWriter, SimulatedNetwork, array_source
@@ -87,12 +147,12 @@ def run_live(
     net = None
     writer = None
     angles = None
-    lat_host: list[float] = []
-    lat_node: list[float] = []
+    lat_host = LatencyStats()
+    lat_node = LatencyStats()
     try:
         if simulate:
             source = array_source(sim_counts, rate_hz, repeat=True) if sim_counts else None
-            net = SimulatedNetwork(source)
+            net = SimulatedNetwork(source, faults=faults)
             port = net.path
         if recording_path is not None:
             Path(recording_path).parent.mkdir(parents=True, exist_ok=True)
@@ -108,7 +168,7 @@ def run_live(
                 calibration, rate_hz, clock=lambda: time.monotonic() - t0, lag_s=lag_s
             )
             if angles_path is not None:
-                angles = AnglesWriter(angles_path, live.arm.joint_names)
+                angles = AnglesWriter(angles_path, live.arm.joint_names, live.tracker.layout.names)
             cycle_seqs: list[tuple[int, int]] = []
             done_seqs: deque[list[tuple[int, int]]] = deque()  # per cycle, until shown
             samples = client.samples(
@@ -154,19 +214,15 @@ def run_live(
         if net is not None:
             net.close()
 
-    def pct(v: list[float]) -> dict[str, float]:
-        if not v:
-            return {}
-        a = np.asarray(v) * 1e3
-        pcts = {p: float(np.percentile(a, int(p[1:]))) for p in ("p50", "p95", "p99")}
-        return {"n": float(a.size), "min": float(a.min()), **pcts, "max": float(a.max())}
-
     return {
         "cycles": live.cycles,
         "replies": live.replies,
         "late_dropped": live.late_dropped,
         "restarts": live.restarts,
-        "latency_ms_receipt_to_estimate": pct(lat_host),
-        "latency_ms_node_sample_to_estimate": pct(lat_node),
+        "latency_ms_receipt_to_estimate": lat_host.summary(),
+        "latency_ms_node_sample_to_estimate": lat_node.summary(),
+        "flagged_cycles": dict(
+            zip(live.tracker.layout.names, live.flag_counts.tolist(), strict=True)
+        ),
         "link": stats,
     }

@@ -20,7 +20,7 @@ from olearm.arm.model import ArmModel
 from olearm.calibration.subject import SubjectCalibration
 from olearm.errors import OlearmError
 from olearm.estimation.config import EkfConfig
-from olearm.estimation.health import STEP_FLAGS
+from olearm.estimation.health import OUT_BITS, STEP_FLAGS
 from olearm.estimation.lag_window import FixedLagWindow
 from olearm.estimation.tracker import EkfTracker
 from olearm.estimation.uncertainty import ReportedSd
@@ -28,7 +28,8 @@ from olearm.recording.model import LOCATIONS, NODES, AlignedSamples, DeviceConst
 
 __all__ = ["LiveEstimate", "LiveTracker"]
 
-_Tag = tuple[int, int, float, np.ndarray, bool]  # cycle, nodes, last reply time, flags, rest
+_Tag = tuple[int, int, float, np.ndarray, bool]
+"""cycle, nodes, last reply time, flags, rest"""
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,7 @@ class LiveTracker:
         self._no_mask = np.zeros(len(layout), bool)
         self._no_nodes = np.zeros(len(NODES), bool)
         self.flag_counts = np.zeros(len(layout), np.int64)
+        self._acc_channels = layout.kind_indices("accel")
         """Cycles with any flag, per channel (the tracker's layout)."""
         self.lag_steps = round(lag_s * rate_hz)
         method = "fixed_lag" if self.lag_steps else "ekf"
@@ -199,7 +201,8 @@ class LiveTracker:
         t0 = self._t0 if self._t0 is not None else 0.0
         sd = np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None))
         if self.sd_model is not None:
-            sd = self.sd_model.joint_sd(x[None, :nq], sd[None])[0]
+            out = (flags[self._acc_channels] & OUT_BITS) != 0
+            sd = self.sd_model.joint_sd(x[None, :nq], sd[None], out[None])[0]
         return LiveEstimate(
             t=t0 + k * self.dt,
             q=x[:nq].copy(),

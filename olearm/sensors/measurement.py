@@ -7,7 +7,9 @@ Each model fills its channels' rows of the stacked h and H in place:
 * :class:`OleMeasurement`: an OLE reads its joint's angle, ``h = q_j`` (a constant H), and
   with ``slip`` its skin's slip too, ``h = q_j + s_j``: one state per OLE (s_j [rad]), whose
   process the filter sets (a first-order Gauss-Markov; the simulator's slip is band-limited,
-  so a white-noise model would let a smoother average an error that does not average).
+  so a white-noise model would let a smoother average an error that does not average); with
+  ``offset`` also a constant offset o_j [rad] (zero and certain until the encoder jumps:
+  then it is as uncertain as the jump, which the accelerometers may or may not resolve).
 * :class:`AccelMeasurement`: a module reads the specific force in its frame, turned by its
   soft-tissue rotation δ_k: ``h_k = exp(-[δ_k]) f_k ~ f_k - δ_k x f_k`` with
   ``f_k = a_k + ω x v - Rᵀ(g - a_root)`` (:class:`~olearm.sensors.specific_force.SensorModel`).
@@ -89,31 +91,40 @@ class OleMeasurement(ChannelModel):
         rows: slice,
         noise_sd: np.ndarray,
         slip: bool = False,
+        offset: bool = False,
     ) -> None:
         super().__init__(channels, rows, noise_sd)
         self.joint_idx = np.array([arm.joint_index(c.target) for c in channels], np.int64)
         self.slip = slip
-        self.n_aux = len(channels) if slip else 0
+        self.offset = offset
+        self.n_aux = len(channels) * (int(slip) + int(offset))
 
     @property
     def i_slip(self) -> slice:
         """The slip states s_j in x (empty without slip)."""
-        return self.aux
+        n = len(self.channels) if self.slip else 0
+        return slice(self.aux.start, self.aux.start + n)
+
+    @property
+    def i_offset(self) -> slice:
+        """The offset states o_j in x (empty without offsets)."""
+        return slice(self.i_slip.stop, self.aux.stop)
 
     def set_constant_jacobian(self, H_rows: np.ndarray) -> None:
         rows = np.arange(self.joint_idx.size)
         H_rows[rows, self.joint_idx] = 1.0
-        if self.slip:
-            H_rows[rows, np.arange(self.aux.start, self.aux.stop)] = 1.0
+        for part in (self.i_slip, self.i_offset):
+            if part.stop > part.start:
+                H_rows[rows, np.arange(part.start, part.stop)] = 1.0
 
     def fill(self, x: np.ndarray, nq: int, h_rows: np.ndarray, H_rows: np.ndarray) -> None:
-        h_rows[:] = x[self.joint_idx]
-        if self.slip:
-            h_rows += x[self.aux]
+        h_rows[:] = self.predict(x, nq)
 
     def predict(self, x: np.ndarray, nq: int) -> np.ndarray:
-        q = np.asarray(x[self.joint_idx], float)
-        return q + x[self.aux] if self.slip else q
+        q = np.array(x[self.joint_idx], float)
+        if self.aux.stop > self.aux.start:
+            q += x[self.aux].reshape(-1, len(self.channels)).sum(axis=0)
+        return q
 
 
 class AccelMeasurement(ChannelModel):
@@ -168,6 +179,7 @@ def measurement_models(
     noise_sd: Mapping[str, float | np.ndarray | tuple[float, ...]],
     *,
     ole_slip: bool = False,
+    ole_offset: bool = False,
 ) -> list[ChannelModel]:
     """The measurement model of each channel kind of a layout, their added states placed.
 
@@ -176,6 +188,7 @@ def measurement_models(
         layout: the channels.
         noise_sd: kind -> white-noise SD of its rows (one value, or one per row).
         ole_slip: give each OLE a skin-slip state.
+        ole_offset: give each OLE an offset state (after the slip states).
 
     Returns:
         One model per kind, in row order. Their :attr:`~ChannelModel.aux` slices follow
@@ -192,7 +205,7 @@ def measurement_models(
         sd = np.asarray(noise_sd[kind])
         chans, rows = layout.of_kind(kind), layout.kind_rows(kind)
         if kind == "ole":
-            models.append(OleMeasurement(arm, chans, rows, sd, slip=ole_slip))
+            models.append(OleMeasurement(arm, chans, rows, sd, slip=ole_slip, offset=ole_offset))
         else:
             models.append(_KINDS[kind](arm, chans, rows, sd))
     start = 3 * arm.nq

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from olearm.simulation.trajectory import (
         PROTOCOL_STEPS,
         JointTrajectory,
+        hold,
         min_jerk,
         paper_protocol,
     )
@@ -49,6 +50,7 @@ __all__ = [
     "affected_channels",
     "encoder_count_range",
     "fitted_calibration_for",
+    "hold",
     "inject",
     "inject_all",
     "min_jerk",
@@ -74,6 +76,7 @@ __getattr__, __dir__ = lazy_exports(
         "affected_channels": ".faults",
         "encoder_count_range": ".faults",
         "fitted_calibration_for": ".calibration_session",
+        "hold": ".trajectory",
         "inject": ".faults",
         "inject_all": ".faults",
         "min_jerk": ".trajectory",

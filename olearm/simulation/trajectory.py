@@ -10,7 +10,7 @@ import numpy as np
 from olearm.arm.spec import JOINT_NAMES, joint_index, joint_vector
 from olearm.errors import OlearmError, ShapeError
 
-__all__ = ["PROTOCOL_STEPS", "JointTrajectory", "min_jerk", "paper_protocol"]
+__all__ = ["PROTOCOL_STEPS", "JointTrajectory", "hold", "min_jerk", "paper_protocol"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,19 @@ PROTOCOL_STEPS: tuple[str, ...] = (
 _PLANE, _ELEV, _ROT = "shoulder_plane", "shoulder_elevation", "shoulder_rotation"
 _ELBOW, _PRON = "elbow_flexion", "forearm_pronation"
 _WFLEX, _WDEV = "wrist_flexion", "wrist_deviation"
+
+
+def hold(
+    pose_deg: Mapping[str, float], seconds: float, rate_hz: float = 100.0, name: str = "hold"
+) -> JointTrajectory:
+    """A still arm: every joint held at ``pose_deg`` (joint -> angle [deg], others 0) for
+    ``seconds`` [s], sampled at ``rate_hz`` [Hz]."""
+    if not (np.isfinite(seconds) and seconds > 0 and np.isfinite(rate_hz) and rate_hz > 0):
+        raise OlearmError(f"hold needs seconds > 0 and rate_hz > 0, got {seconds}, {rate_hz}")
+    n = round(seconds * rate_hz) + 1
+    q = np.broadcast_to(np.deg2rad(joint_vector(pose_deg)), (n, len(JOINT_NAMES))).copy()
+    zeros = np.zeros_like(q)
+    return JointTrajectory(np.arange(n) / rate_hz, q, zeros, zeros.copy(), JOINT_NAMES, name)
 
 
 def paper_protocol(

@@ -65,11 +65,12 @@ def test_compiled_measurement_kernel_equals_numpy_and_finite_differences() -> No
                 rng.normal(0, 0.05, 9),
                 rng.normal(0, 1.0, 3),
                 rng.normal(0, 0.01, 3),  # the OLE slip states
+                rng.normal(0, 0.02, 3),  # the OLE offset states
             ]
         )
-        assert fm.nx == x.size == 36
-        h1, H1 = np.empty(9), np.zeros((9, 36))
-        h2, H2 = np.empty(9), np.zeros((9, 36))
+        assert fm.nx == x.size == 39
+        h1, H1 = np.empty(9), np.zeros((9, 39))
+        h2, H2 = np.empty(9), np.zeros((9, 39))
         fm.sm.measure_into(x[:7], x[7:14], x[14:21], x[21:30], x[30:33], h1, H1)
         fm.sm.measure_into_numpy(x[:7], x[7:14], x[14:21], x[21:30], x[30:33], h2, H2)
         np.testing.assert_allclose(h1, h2, atol=1e-12)

@@ -194,7 +194,7 @@ def test_after_a_long_silence_the_filter_restarts_and_recovers(sim) -> None:  # 
     cont = run_ekf(meas, arm, EkfConfig(restart_after_s=np.inf))
     run = run_ekf(meas, arm, keep_covariances=True)
     np.testing.assert_array_equal(np.flatnonzero(run.restarted), [600])
-    assert not cont.restarted.any()
+    assert not cont.restarted[:605].any()  # (later, accelerometers that agree may restart it)
     assert err(run.x) < 5.0 < err(cont.x), (err(run.x), err(cont.x))
     xs, _ = rts_smooth(run, arm.lower, arm.upper)
     assert err(xs) < 5.0

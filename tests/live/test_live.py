@@ -10,6 +10,7 @@ import pytest
 from olearm import OlearmError
 from olearm.arm.model import ArmModel
 from olearm.estimation.ekf import run_ekf
+from olearm.estimation.health import OUT_BITS
 from olearm.estimation.smoother import fixed_lag_smooth
 from olearm.estimation.uncertainty import ReportedSd
 from olearm.live.run import run_live
@@ -83,7 +84,8 @@ def test_live_fixed_lag_equals_offline_fixed_lag(sim, gap: tuple[int, int]) -> N
     keep = (np.arange(run.t.size) < gap[0]) | (np.arange(run.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     np.testing.assert_allclose([e.q for e in ests], x_lag[keep, :7], atol=1e-9)
-    reported = ReportedSd.build(cal.trust, "fixed_lag").joint_sd(x_lag[:, :7], sd_lag[:, :7])
+    out = (run.flags[:, run.layout.kind_indices("accel")] & OUT_BITS) != 0
+    reported = ReportedSd.build(cal.trust, "fixed_lag").joint_sd(x_lag[:, :7], sd_lag[:, :7], out)
     np.testing.assert_allclose([e.q_sd for e in ests], reported[keep], rtol=1e-6)
     assert np.all(reported >= sd_lag[:, :7])
     np.testing.assert_allclose([e.t - ests[0].t for e in ests], run.t[keep] - run.t[0], atol=1e-9)
@@ -115,8 +117,10 @@ def test_run_live_through_a_pty(sim, tmp_path: Path) -> None:  # type: ignore[no
     assert isinstance(cycles, int) and 150 <= cycles <= 152
     link = res["link"]
     assert isinstance(link, dict)
-    for node in link["nodes"].values():
-        assert node["sent"] == node["received"]
+    for node in link["nodes"].values():  # (the 450th reply may end the run while the
+        # next cycle's requests are out: pending, none lost)
+        assert node["sent"] == node["received"] + node["pending"], node
+        assert node["timeouts"] == 0 and node["pending"] <= 1, node
     # a reply held up beyond the estimator's 10-cycle window (a loaded host) is kept in the
     # recording but not estimated, and counted (how often is the host's timing, not tested)
     late = res["late_dropped"]
