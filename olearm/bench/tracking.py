@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from olearm.arm.model import ArmModel
+from olearm.bench.scoring import TrialErrors, summarize
 from olearm.calibration.subject import SubjectCalibration
 from olearm.estimation.config import EkfConfig
 from olearm.estimation.tracking import track_measurements
@@ -105,9 +106,12 @@ def score(
         progress: progress bar.
         calibrations: one calibration per simulation to track with (e.g. fitted ones);
             each subject's true calibration if None.
+
+    Returns:
+        :func:`~olearm.bench.scoring.summarize` of the pooled errors (RMSE, dynamic RMSE,
+        the share within ±1σ/±2σ per joint), and the speed.
     """
-    sq: list[np.ndarray] = []
-    dyn: list[np.ndarray] = []
+    trials: list[TrialErrors] = []
     steps, elapsed, first_pass = 0, 0.0, 0.0
     repeats = TIMING_REPEATS.get(method, 1)
     warm = repeats > 1  # one untimed pass first: loading compiled kernels is not speed
@@ -121,36 +125,29 @@ def score(
         arm = arms.get(key) or arms.setdefault(key, ArmModel.default(cal.side, lengths=cal.lengths))
         meas = cal.apply(sim.recording)
         if warm:
-            track_measurements(meas, arm, method, config)
+            track_measurements(meas, arm, method, config, calibration=cal)
             warm = False
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            est = track_measurements(meas, arm, method, config)
+            est = track_measurements(meas, arm, method, config, calibration=cal)
             times.append(time.perf_counter() - t0)
         elapsed += min(times)
         first_pass += times[0]
         steps += est.t.size
         joint_names = est.joint_names
         n = min(est.t.size, sim.truth.traj.t.size)
-        err = np.rad2deg(est.q[:n] - sim.truth.traj.q[:n])
-        sq.append(err**2)
-        dyn.append(err[sim.truth.hand_speed[:n] > DYNAMIC_SPEED_M_S] ** 2)
-    all_sq = np.concatenate(sq)
-    dyn_sq = np.concatenate(dyn)
-    rmse = np.sqrt(all_sq.mean(axis=0))
-    rmse_dyn = np.sqrt(dyn_sq.mean(axis=0)) if dyn_sq.size else np.full(rmse.shape, np.nan)
-    return {
-        "rmse_deg": {j: float(v) for j, v in zip(joint_names, rmse, strict=True)},
-        "rmse_deg_mean": float(rmse.mean()),
-        "rmse_deg_dynamic": {j: float(v) for j, v in zip(joint_names, rmse_dyn, strict=True)},
-        "rmse_deg_dynamic_mean": float(np.mean(rmse_dyn)),
+        sd = None if np.isnan(est.q_sd).all() else est.q_sd[:n]
+        err = est.q[:n] - sim.truth.traj.q[:n]
+        trials.append(TrialErrors(err, sd, sim.truth.hand_speed[:n] > DYNAMIC_SPEED_M_S))
+    out = summarize(trials, joint_names)
+    out |= {
         "steps_per_s": float(steps / elapsed) if elapsed > 0 else float("nan"),
         "steps_per_s_first_pass": float(steps / first_pass) if first_pass > 0 else float("nan"),
         "timing_repeats": repeats,
         "steps": int(steps),
-        "dynamic_fraction": float(dyn_sq.shape[0] / max(all_sq.shape[0], 1)),
     }
+    return out
 
 
 def _fitted_calibrations(sims: Sequence[Simulation], seed: int) -> list[SubjectCalibration]:

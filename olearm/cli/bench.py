@@ -1,4 +1,6 @@
-"""``olearm bench``: the accuracy and speed benchmark (JSON), or with ``--calibration`` how well
+"""``olearm bench``: the accuracy and speed benchmark (JSON); or, instead, one suite: with
+``--ue-adl-loso`` real motion of the UE-ADL subjects left out one at a time, ``--faults``
+injected sensor faults, ``--still-arm`` a still arm for minutes, ``--calibration`` how well
 calibration sessions recover simulated subjects."""
 
 from __future__ import annotations
@@ -36,6 +38,20 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="score calibration fits against simulated subjects instead of tracking",
     )
+    p.add_argument(
+        "--ue-adl-loso",
+        action="store_true",
+        help="real motion of every UE-ADL subject, leave-one-subject-out, instead of tracking",
+    )
+    p.add_argument("--faults", action="store_true", help="injected sensor faults instead")
+    p.add_argument("--still-arm", action="store_true", help="a still arm instead")
+    p.add_argument(
+        "--ue-adl-dir",
+        help="the UE_ADLdatabase folder (default $OLEARM_UE_ADL, else ../shared/data/ue_adl)",
+    )
+    p.add_argument(
+        "--seconds", type=float, default=600.0, help="--still-arm: how long [s] (default 600)"
+    )
     p.add_argument("--subjects", type=int, help="subjects of --calibration (default 20)")
     p.add_argument(
         "--first-subject",
@@ -54,6 +70,13 @@ def run(args: argparse.Namespace) -> int:
     from olearm.arm.spec import JOINT_NAMES
     from olearm.bench.tracking import BENCH_METHODS, format_table, run_bench
 
+    if args.ue_adl_loso or args.faults or args.still_arm:
+        res = _suite(args)
+        text = json.dumps(res, indent=2)
+        if args.output:
+            atomic_write_text(args.output, text + "\n")
+        print(text if args.json else _suite_table(res))
+        return 0
     if args.calibration:
         from olearm.bench import calibration as calibration_bench
 
@@ -85,6 +108,76 @@ def run(args: argparse.Namespace) -> int:
         assert isinstance(ds, dict)
         print(format_table({k: v["methods"] for k, v in ds.items()}, JOINT_NAMES))
     return 0
+
+
+def _source(args: argparse.Namespace) -> str:
+    from olearm.bench.ue_adl_loso import find_source
+    from olearm.errors import OlearmError
+
+    src = find_source(args.ue_adl_dir)
+    if src is None:
+        raise OlearmError(
+            "no UE_ADLdatabase folder (ADL*/ADL*_static.csv): give --ue-adl-dir or set "
+            "OLEARM_UE_ADL"
+        )
+    return str(src)
+
+
+def _suite(args: argparse.Namespace) -> dict[str, Any]:
+    progress = not args.json
+    if args.ue_adl_loso:
+        from olearm.bench.ue_adl_loso import run_loso
+
+        methods = tuple(args.methods.split(",")) if args.methods else None
+        kw: dict[str, Any] = {"methods": methods} if methods else {}
+        if args.quick:
+            kw |= {"subjects": ["ADL001", "ADL002"], "trials_per_subject": 2}
+        return {"ue_adl_loso": run_loso(_source(args), progress=progress, **kw)}
+    if args.faults:
+        from olearm.bench.faults import protocol_fault_trials, run_faults, ue_adl_fault_trials
+
+        out: dict[str, Any] = {}
+        n = 1 if args.quick else 5
+        out["paper_protocol"] = run_faults(protocol_fault_trials(n), progress=progress)
+        if not args.quick:
+            out["ue_adl"] = run_faults(ue_adl_fault_trials(_source(args)), progress=progress)
+        return {"faults": out}
+    from olearm.bench.still import run_still
+
+    return {"still_arm": run_still(10.0 if args.quick else args.seconds, progress=progress)}
+
+
+def _suite_table(res: dict[str, Any]) -> str:
+    lines = []
+    if "ue_adl_loso" in res:
+        r = res["ue_adl_loso"]
+        lines.append(f"ue_adl_loso: {r['trials']} trials of {', '.join(r['subjects'])}")
+        for m, v in r["methods"].items():
+            p = v["pooled"]
+            seg = " / ".join(f"{x:.1f}" for x in p.get("segment_rmse_deg", {}).values())
+            cov = p.get("within_2sd")
+            worst = f", ±2σ {min(cov.values()):.0%}-{max(cov.values()):.0%}" if cov else ""
+            lines.append(
+                f"  {m:<10} RMSE {p['rmse_deg_mean']:.2f}° (worst {p['worst_joint']} "
+                f"{max(p['rmse_deg'].values()):.2f}°), segments {seg}°{worst}"
+            )
+    if "faults" in res:
+        for ds, r in res["faults"].items():
+            lines.append(f"faults on {ds}:")
+            for kind, per in r["by_kind"].items():
+                e = per["ekf"]
+                lines.append(
+                    f"  {kind:<15} detected {e['detected']}/{e['cases']}, delay <= "
+                    f"{e['delay_s_max']:.2f} s, within ±2σ after: worst joint "
+                    f"{e['within_2sd_after_worst']:.0%} (ekf)"
+                )
+    if "still_arm" in res:
+        r = res["still_arm"]
+        for pose, per in r.items():
+            if isinstance(per, dict):
+                zs = ", ".join(f"{m} {v['worst_max_abs_z']:.1f}σ" for m, v in per.items())
+                lines.append(f"still arm {pose} ({r['seconds']:.0f} s): largest |error| {zs}")
+    return "\n".join(lines)
 
 
 def _calibration_table(c: dict[str, Any]) -> str:
