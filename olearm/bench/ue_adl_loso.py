@@ -15,7 +15,8 @@ default :class:`~olearm.simulation.synth.SensorErrorModel`: OLE skin slip, quant
 accelerometer noise 4 mg, soft-tissue wobble, dropped replies); the subject's true
 calibration turns the counts back into angles and specific forces, and then what a fitted
 calibration leaves is added per trial: OLE gain error SD 2 %, offset SD 0.5°, white noise
-0.2°; accelerometer bias 3 mg per axis. The filter is told those SDs
+0.2° (put into the counts, so that a frozen encoder freezes it too); accelerometer bias
+3 mg per axis. The filter is told those SDs
 (:data:`INJECTED_UNCERTAINTY`). Truth: the arm model's joint angles fitted to the measured
 segment frames, and the measured segment orientations themselves.
 
@@ -200,7 +201,8 @@ class LosoTrial:
         calibration: the calibration to track with (true, with
             :data:`INJECTED_UNCERTAINTY`).
         residual: the injected calibration residuals: ``ole_gain`` (3,), ``ole_offset``
-            [rad] (3,), ``ole_noise`` [rad] (n, 3), ``accel_bias`` [m/s²] (3, 3).
+            [rad] (3,), ``ole_noise`` [rad] (n, 3) (in the recording's counts),
+            ``accel_bias`` [m/s²] (3, 3).
         q: true joint angles [rad] (n, nq).
         R_segment: measured segment orientations in the thorax frame, (n, 3, 3) each.
         dynamic: samples whose wrist moves faster than 0.2 m/s (n,).
@@ -224,9 +226,7 @@ class LosoTrial:
         this trial's residuals added."""
         meas = self.calibration.apply(recording or self.recording, warn=False)
         r = self.residual
-        n = min(meas.t.size, r["ole_noise"].shape[0])
-        ole = meas.ole_angle.copy()
-        ole[:n] = ole[:n] * (1.0 + r["ole_gain"]) + r["ole_offset"] + r["ole_noise"][:n]
+        ole = meas.ole_angle * (1.0 + r["ole_gain"]) + r["ole_offset"]
         return replace(meas, ole_angle=ole, f_sensor=meas.f_sensor + r["accel_bias"])
 
     @property
@@ -253,7 +253,7 @@ def synthesize(trial: MocapTrial, seed: int | Sequence[int]) -> LosoTrial:
     return LosoTrial(
         trial.name,
         trial.name[:6],
-        sim.recording,
+        _with_ole_noise(sim.recording, sim.truth.calibration, residual["ole_noise"]),
         replace(sim.truth.calibration, uncertainty=INJECTED_UNCERTAINTY),
         residual,
         np.asarray(trial.q[:m]),
@@ -262,6 +262,26 @@ def synthesize(trial: MocapTrial, seed: int | Sequence[int]) -> LosoTrial:
         np.asarray(trial.rest[:m] if trial.rest is not None else np.zeros(m, bool)),
         float(trial.carrying_angle),
     )
+
+
+def _with_ole_noise(rec: Recording, cal: SubjectCalibration, noise: np.ndarray) -> Recording:
+    """The recording with the OLE noise [rad] (n, 3) in its counts (through each encoder's
+    local counts-per-radian), so that what a fault does to the counts (a frozen encoder reads
+    one count) it does to the noise too."""
+    streams = dict(rec.streams)
+    for k, j in enumerate(OLE_JOINTS):
+        node = k + 1
+        s = streams[node]
+        c = s.encoder.astype(float)
+        slope = (cal.ole[j].counts_to_angle(c + 0.5, warn=False)
+                 - cal.ole[j].counts_to_angle(c - 0.5, warn=False))  # fmt: skip
+        m = min(c.size, noise.shape[0])
+        step = np.where(np.abs(slope[:m]) > 0, slope[:m], np.nan)
+        add = np.nan_to_num(np.round(noise[:m, k] / step))
+        enc = s.encoder.copy()
+        enc[:m] = np.rint(c[:m] + add).astype(s.encoder.dtype)
+        streams[node] = replace(s, encoder=enc)
+    return Recording(streams, rec.meta)
 
 
 def _segment_errors(q: np.ndarray, lt: LosoTrial) -> np.ndarray:
