@@ -156,7 +156,7 @@ class EkfConfig:
     recover_max_sd_rad: float = float(np.deg2rad(3.0))
     stuck_ole_s: float = 0.3
     stuck_ole_d2: float = 4.0
-    stuck_ole_long_s: float = 0.6
+    stuck_ole_long_s: float = 0.45
     stuck_accel_s: float = 0.2
     dead_node_s: float = 0.3
     jump_ole_rad_s: float = float(np.deg2rad(1000.0))

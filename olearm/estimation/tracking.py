@@ -100,11 +100,11 @@ def track_measurements(
         x, sd = run.x_smooth, run.sd_smooth
     q = x[:, :nq].copy()
     reported = ReportedSd.build(trust, method, cfg.model_mismatch_deg)
-    accel_out = (run.flags[:, run.layout.kind_indices("accel")] & OUT_BITS) != 0
+    out = (run.flags & OUT_BITS) != 0
     return Estimate(
         t=run.t,
         q=q,
-        q_sd=reported.joint_sd(q, sd[:, :nq], accel_out),
+        q_sd=reported.joint_sd(q, sd[:, :nq], out),
         qd=x[:, nq : 2 * nq].copy(),
         joint_names=arm.joint_names,
         method=method,

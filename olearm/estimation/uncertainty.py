@@ -30,11 +30,11 @@ from olearm.arm.spec import (
     JOINTS,
     OLE_JOINTS,
     SEGMENT_END_JOINT,
-    SENSOR_FRAMES,
     SENSOR_PLACEMENTS,
 )
 from olearm.calibration.uncertainty import CalibrationUncertainty
 from olearm.errors import OlearmError, UnknownNameError
+from olearm.sensors.channels import DEFAULT_LAYOUT
 
 __all__ = ["DEGRADED_SD_FACTOR", "MODEL_MISMATCH_FLOOR_DEG", "ReportedSd", "first_module_past"]
 
@@ -75,33 +75,34 @@ scores each subject with the floor fitted on the other five)."""
 
 DEGRADED_SD_FACTOR: dict[str, dict[str, dict[str, float]]] = {
     "ekf": {
-        "upper_arm_sensor": {"shoulder_elevation": 1.45},
-        "forearm_sensor": {"forearm_pronation": 1.1},
+        "accel_upper_arm": {"shoulder_elevation": 1.45},
+        "accel_forearm": {"forearm_pronation": 1.1},
     },
     "fixed_lag": {
-        "upper_arm_sensor": {"shoulder_elevation": 1.5},
-        "forearm_sensor": {"forearm_pronation": 1.2, "wrist_deviation": 1.15},
+        "accel_upper_arm": {"shoulder_elevation": 1.5},
+        "accel_forearm": {"forearm_pronation": 1.2, "wrist_deviation": 1.15},
     },
     "smoother": {
-        "upper_arm_sensor": {
+        "accel_upper_arm": {
             "shoulder_plane": 3.4,
             "shoulder_elevation": 2.75,
             "shoulder_rotation": 2.35,
             "forearm_pronation": 1.75,
         },
-        "forearm_sensor": {
+        "accel_forearm": {
             "elbow_flexion": 1.45,
             "forearm_pronation": 2.15,
             "wrist_deviation": 2.1,
         },
     },
 }
-"""Per method, per module and joint: the factor on the filter's SD while that module's
-accelerometer is out (dead, faulty, stuck, out of physics): with a module missing, the
-joints it helped to see are seen through the others, more non-linearly, and the covariance
-is too sure of itself (the smoother's most). Measured on simulated faults of the protocol
-(frozen, zeroed and dead modules, 6 trials, 92 % of the errors within ±2σ afterwards);
-``olearm bench`` checks them on real motion. Joints not named: 1."""
+"""Per method, per sensor channel (:data:`~olearm.sensors.channels.DEFAULT_LAYOUT` names)
+and joint: the factor on the filter's SD while that channel is out (flagged faulty, stuck,
+implausible or dead: :data:`~olearm.estimation.health.OUT_BITS`): with a sensor missing,
+the joints it helped to see are seen through the others, more non-linearly, and the
+covariance is too sure of itself (the smoother's most). Measured on simulated faults
+(``olearm bench --faults``, 92 % of the errors within ±2σ afterwards). Joints and channels
+not named: 1."""
 
 
 def first_module_past(joint: str) -> str:
@@ -124,8 +125,8 @@ class ReportedSd:
         offset_var: constant variance per joint [rad²] (nq,): OLE offsets, mountings.
         gain_var: variance per joint proportional to the angle squared (nq,): OLE gains.
         floor: model-mismatch SD per joint [rad] (nq,).
-        degraded: factor on the filter's SD per accelerometer module out and joint
-            (n_modules, nq), modules as :data:`~olearm.arm.spec.SENSOR_FRAMES`.
+        degraded: factor on the filter's SD per sensor channel out and joint
+            (n_channels, nq), channels as :data:`~olearm.sensors.channels.DEFAULT_LAYOUT`.
     """
 
     offset_var: np.ndarray
@@ -169,23 +170,22 @@ class ReportedSd:
         floor = np.deg2rad([float(per_joint.get(j, 0.0)) for j in JOINT_NAMES])
         if not np.all(np.isfinite(floor) & (floor >= 0)):
             raise OlearmError(f"model-mismatch floors must be >= 0 deg, got {per_joint}")
-        degraded = np.ones((len(SENSOR_FRAMES), nq))
-        for m, frame in enumerate(SENSOR_FRAMES):
-            for j, c in DEGRADED_SD_FACTOR.get(key, {}).get(frame, {}).items():
+        names = DEFAULT_LAYOUT.names
+        degraded = np.ones((len(names), nq))
+        for m, channel in enumerate(names):
+            for j, c in DEGRADED_SD_FACTOR.get(key, {}).get(channel, {}).items():
                 degraded[m, JOINT_NAMES.index(j)] = c
         return cls(offset_var, gain_var, floor, degraded)
 
-    def joint_sd(
-        self, q: np.ndarray, sd: np.ndarray, accel_out: np.ndarray | None = None
-    ) -> np.ndarray:
+    def joint_sd(self, q: np.ndarray, sd: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The reported SDs [rad] (..., nq) for the filter's joint SDs ``sd`` [rad] at the
-        estimated angles ``q`` [rad] (both (..., nq)), with ``accel_out`` (..., n_modules)
-        the accelerometer modules out at each step (:data:`DEGRADED_SD_FACTOR`)."""
+        estimated angles ``q`` [rad] (both (..., nq)), with ``out`` (..., n_channels) the
+        sensor channels out at each step (:data:`DEGRADED_SD_FACTOR`)."""
         q = np.asarray(q, float)
         sd = np.asarray(sd, float)
-        if accel_out is not None and self.degraded is not None:
-            out = np.asarray(accel_out, bool)
-            factor = np.where(out[..., :, None], self.degraded, 1.0).max(axis=-2)
+        if out is not None and self.degraded is not None:
+            gone = np.asarray(out, bool)
+            factor = np.where(gone[..., :, None], self.degraded, 1.0).max(axis=-2)
             sd = sd * factor
         var = np.square(sd) + self.offset_var + self.gain_var * np.square(q)
         return np.sqrt(var + np.square(self.floor))

@@ -201,7 +201,7 @@ class LiveTracker:
         t0 = self._t0 if self._t0 is not None else 0.0
         sd = np.sqrt(np.clip(np.diagonal(P)[:nq], 0.0, None))
         if self.sd_model is not None:
-            out = (flags[self._acc_channels] & OUT_BITS) != 0
+            out = (flags & OUT_BITS) != 0
             sd = self.sd_model.joint_sd(x[None, :nq], sd[None], out[None])[0]
         return LiveEstimate(
             t=t0 + k * self.dt,

@@ -101,11 +101,12 @@ def test_reported_sd_adds_calibration_floor_and_degraded_factor_in_quadrature() 
         if j == "wrist_deviation":
             add = add + np.deg2rad(2.0) ** 2
         np.testing.assert_allclose(got[:, k], np.sqrt(sd[:, k] ** 2 + add), rtol=1e-12)
-    out = np.zeros((50, 3), bool)
-    out[:25, 0] = True  # the upper-arm module lost for the first half
+    out = np.zeros((50, len(DEFAULT_LAYOUT)), bool)
+    ua = DEFAULT_LAYOUT.index("accel_upper_arm")
+    out[:25, ua] = True  # the upper-arm module lost for the first half
     degraded = rep.joint_sd(q, sd, out)
     e = JOINT_NAMES.index("shoulder_elevation")
-    factor = rep.degraded[0, e]
+    factor = rep.degraded[ua, e]
     assert factor > 1.0
     np.testing.assert_allclose(
         degraded[:25, e], np.sqrt((factor * sd[:25, e]) ** 2 + 0.01**2), rtol=1e-12

@@ -84,7 +84,7 @@ def test_live_fixed_lag_equals_offline_fixed_lag(sim, gap: tuple[int, int]) -> N
     keep = (np.arange(run.t.size) < gap[0]) | (np.arange(run.t.size) >= gap[1])
     assert len(ests) == keep.sum()
     np.testing.assert_allclose([e.q for e in ests], x_lag[keep, :7], atol=1e-9)
-    out = (run.flags[:, run.layout.kind_indices("accel")] & OUT_BITS) != 0
+    out = (run.flags & OUT_BITS) != 0
     reported = ReportedSd.build(cal.trust, "fixed_lag").joint_sd(x_lag[:, :7], sd_lag[:, :7], out)
     np.testing.assert_allclose([e.q_sd for e in ests], reported[keep], rtol=1e-6)
     assert np.all(reported >= sd_lag[:, :7])
