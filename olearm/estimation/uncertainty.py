@@ -75,24 +75,102 @@ scores each subject with the floor fitted on the other five)."""
 
 DEGRADED_SD_FACTOR: dict[str, dict[str, dict[str, float]]] = {
     "ekf": {
-        "accel_upper_arm": {"shoulder_elevation": 1.45},
-        "accel_forearm": {"forearm_pronation": 1.1},
-    },
-    "fixed_lag": {
-        "accel_upper_arm": {"shoulder_elevation": 1.5},
-        "accel_forearm": {"forearm_pronation": 1.2, "wrist_deviation": 1.15},
-    },
-    "smoother": {
+        "ole_shoulder": {
+            "shoulder_plane": 1.54,
+            "shoulder_elevation": 2.5,
+            "shoulder_rotation": 1.72,
+            "forearm_pronation": 1.66,
+        },
+        "ole_elbow": {
+            "elbow_flexion": 2.96,
+            "forearm_pronation": 1.27,
+            "wrist_deviation": 1.15,
+        },
         "accel_upper_arm": {
-            "shoulder_plane": 3.4,
-            "shoulder_elevation": 2.75,
-            "shoulder_rotation": 2.35,
-            "forearm_pronation": 1.75,
+            "shoulder_plane": 1.23,
+            "shoulder_elevation": 4.34,
+            "shoulder_rotation": 2.59,
+            "forearm_pronation": 2.41,
         },
         "accel_forearm": {
-            "elbow_flexion": 1.45,
-            "forearm_pronation": 2.15,
+            "elbow_flexion": 2.28,
+            "forearm_pronation": 1.86,
+            "wrist_deviation": 1.6,
+        },
+        "accel_hand": {
+            "wrist_flexion": 1.38,
+        },
+    },
+    "fixed_lag": {
+        "ole_shoulder": {
+            "shoulder_plane": 1.56,
+            "shoulder_elevation": 2.67,
+            "shoulder_rotation": 1.84,
+            "forearm_pronation": 2.1,
+        },
+        "ole_elbow": {
+            "shoulder_plane": 1.02,
+            "elbow_flexion": 3.47,
+            "forearm_pronation": 1.52,
+            "wrist_deviation": 1.34,
+        },
+        "ole_wrist": {
+            "shoulder_plane": 1.03,
+            "wrist_flexion": 1.02,
+        },
+        "accel_upper_arm": {
+            "shoulder_plane": 1.25,
+            "shoulder_elevation": 4.99,
+            "shoulder_rotation": 2.97,
+            "forearm_pronation": 2.94,
+        },
+        "accel_forearm": {
+            "shoulder_plane": 1.02,
+            "elbow_flexion": 2.61,
+            "forearm_pronation": 2.23,
+            "wrist_deviation": 1.95,
+        },
+        "accel_hand": {
+            "shoulder_plane": 1.03,
+            "wrist_flexion": 1.41,
+        },
+    },
+    "smoother": {
+        "ole_shoulder": {
+            "shoulder_plane": 2.17,
+            "shoulder_elevation": 3.81,
+            "shoulder_rotation": 2.42,
+            "forearm_pronation": 2.92,
+        },
+        "ole_elbow": {
+            "shoulder_plane": 1.06,
+            "shoulder_elevation": 1.34,
+            "shoulder_rotation": 1.5,
+            "elbow_flexion": 7.96,
+            "forearm_pronation": 2.73,
             "wrist_deviation": 2.1,
+        },
+        "ole_wrist": {
+            "shoulder_plane": 1.04,
+            "wrist_flexion": 1.2,
+        },
+        "accel_upper_arm": {
+            "shoulder_plane": 1.73,
+            "shoulder_elevation": 6.6,
+            "shoulder_rotation": 4.5,
+            "forearm_pronation": 4.4,
+        },
+        "accel_forearm": {
+            "shoulder_plane": 1.07,
+            "shoulder_elevation": 1.45,
+            "shoulder_rotation": 1.17,
+            "elbow_flexion": 4.62,
+            "forearm_pronation": 3.66,
+            "wrist_flexion": 1.02,
+            "wrist_deviation": 2.75,
+        },
+        "accel_hand": {
+            "shoulder_plane": 1.04,
         },
     },
 }
@@ -100,9 +178,10 @@ DEGRADED_SD_FACTOR: dict[str, dict[str, dict[str, float]]] = {
 and joint: the factor on the filter's SD while that channel is out (flagged faulty, stuck,
 implausible or dead: :data:`~olearm.estimation.health.OUT_BITS`): with a sensor missing,
 the joints it helped to see are seen through the others, more non-linearly, and the
-covariance is too sure of itself (the smoother's most). Measured on simulated faults
-(``olearm bench --faults``, 92 % of the errors within ±2σ afterwards). Joints and channels
-not named: 1."""
+covariance is too sure of itself (the smoother's most). Fitted by
+``tools/fit_degraded_sd.py``: the 95 % quantile of |error| / 2σ where the channel is out,
+over every fault kind on every node of 5 simulated protocol trials and one real-motion
+trial of each UE-ADL subject. Joints and channels not named: 1."""
 
 
 def first_module_past(joint: str) -> str:
