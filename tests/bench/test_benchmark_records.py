@@ -34,3 +34,36 @@ def test_stored_results_are_records_of_the_reported_runs() -> None:
     bench = json.loads((folder / "bench.json").read_text())["result"]
     ekf = bench["datasets"]["ue_adl"]["methods"]["ekf"]
     assert set(ekf) >= {"rmse_deg", "rmse_deg_mean", "rmse_deg_dynamic_mean", "steps_per_s"}
+
+
+def test_the_readme_quotes_the_stored_real_motion_run() -> None:
+    """Every number of the README's leave-one-subject-out table is the stored run's."""
+    import re
+
+    rec = json.loads((ROOT / "benchmarks" / "results" / "ue_adl_loso.json").read_text())
+    loso = rec["result"]["ue_adl_loso"]
+    assert loso["trials"] == 120 and len(loso["subjects"]) == 6
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("**Real motion of unseen subjects.**") :]
+    joints = loso["methods"]["ekf"]["pooled"]["rmse_deg"]
+    for method, label in (
+        ("ekf", "ekf"),
+        ("fixed_lag", r"fixed_lag \(0\.1 s\)"),
+        ("smoother", "smoother"),
+    ):
+        row = re.search(rf"^\| {label} \|(.*)$", section, re.M)
+        assert row is not None, method
+        cells = [c.strip().strip("*") for c in row.group(1).split("|")]
+        pooled = loso["methods"][method]["pooled"]
+        quoted = [float(c) for c in cells[:8]]
+        stored = [pooled["rmse_deg"][j] for j in joints] + [pooled["rmse_deg_mean"]]
+        assert quoted == [round(v, 2) for v in stored], method
+    for s in loso["subjects"]:
+        row = re.search(rf"^\| {s} \| ([0-9.]+) \| ([0-9.]+) \| ([0-9.]+) \|", section, re.M)
+        assert row is not None, s
+        got = [float(v) for v in row.groups()]
+        want = [
+            loso["methods"][m]["per_subject"][s]["rmse_deg_mean"]
+            for m in ("ekf", "fixed_lag", "smoother")
+        ]
+        assert got == [round(v, 2) for v in want], s
