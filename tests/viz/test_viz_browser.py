@@ -37,7 +37,8 @@ DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
 SIZE = (800, 600)
 MIN_ARM_PIXELS = 3000  # measured 11 000-17 000 of 480 000 at 800x600 (~11 000 at 640x480)
 MIN_MOVED_PIXELS = 1000  # measured 7 000-13 000
-LATE_SHOTS_MS = (280, 1000, 3000)  # virtual times of the "late" animation shot, tried in turn
+SHOTS_MS = (30, 280, 1000, 3000)  # virtual times of the animation shots [ms]
+ROUNDS = 3  # fresh Chromium runs of them before the animation counts as frozen
 
 
 def _empty_scene_shot(folder: Path, size: tuple[int, int] = SIZE) -> Path:
@@ -75,18 +76,19 @@ def test_exported_animation_shows_the_arm_and_moves(tmp_path: Path) -> None:
     sim, arm, meas, est = _tracked_trial()
     page = tmp_path / "motion.html"  # played 10x faster than real time: less virtual time
     play(est, sim, arm=arm, specific_force=meas, gravity=True, html=page, loop=False, speed=10)
-    early = screenshot(page, tmp_path / "early.png", size=small, virtual_time_ms=30)
-    # On a loaded machine the animation may start later in virtual time than the page (seen
-    # once: two identical shots at 30 and 280 ms): look later before calling it frozen.
-    for late_ms in LATE_SHOTS_MS:
-        late = screenshot(
-            page, tmp_path / f"late_{late_ms}.png", size=small, virtual_time_ms=late_ms
-        )
+    # On a loaded machine a Chromium run can show the same frame at every virtual time (seen
+    # twice in CI: identical shots at 30 ms and 3 s): the shots are taken again in fresh
+    # runs before the animation counts as frozen (a frozen export is frozen every time).
+    for round_ in range(ROUNDS):
+        shots = [
+            screenshot(page, tmp_path / f"r{round_}_{ms}.png", size=small, virtual_time_ms=ms)
+            for ms in SHOTS_MS
+        ]
         counts = {
-            "early": changed_pixels(early, empty),
-            "late": changed_pixels(late, empty),
-            "moved": changed_pixels(early, late),
-            "late_ms": late_ms,
+            "early": changed_pixels(shots[0], empty),
+            "late": min(changed_pixels(s, empty) for s in shots[1:]),
+            "moved": max(changed_pixels(a, b) for a in shots for b in shots if a != b),
+            "round": round_,
         }
         if counts["moved"] > MIN_MOVED_PIXELS:
             break
