@@ -74,11 +74,12 @@ def test_exported_animation_shows_the_arm_and_moves(tmp_path: Path) -> None:
     small = (640, 480)  # every animated frame is rendered in software: fewer pixels, faster
     empty = _empty_scene_shot(tmp_path, small)
     sim, arm, meas, est = _tracked_trial()
-    page = tmp_path / "motion.html"  # played 10x faster than real time: less virtual time
-    play(est, sim, arm=arm, specific_force=meas, gravity=True, html=page, loop=False, speed=10)
-    # On a loaded machine a Chromium run can show the same frame at every virtual time (seen
-    # twice in CI: identical shots at 30 ms and 3 s): the shots are taken again in fresh
-    # runs before the animation counts as frozen (a frozen export is frozen every time).
+    page = tmp_path / "motion.html"  # in real time: 10 s, longer than any page load
+    play(est, sim, arm=arm, specific_force=meas, gravity=True, html=page, loop=False, speed=1)
+    # On a loaded machine (the suite on two workers) a page can take so long to load that an
+    # animation 10x faster than real time (1 s) had ended before the first shot: every shot
+    # showed its last frame. Played in real time, and the shots taken again in fresh runs
+    # before the animation counts as frozen (a frozen export is frozen every time).
     for round_ in range(ROUNDS):
         shots = [
             screenshot(page, tmp_path / f"r{round_}_{ms}.png", size=small, virtual_time_ms=ms)
