@@ -29,6 +29,27 @@ __all__ = ["RestDetector", "rest_step"]
 
 
 @njit(cache=True)
+def _fresh_sums(
+    buf_acc: np.ndarray, fresh_acc: np.ndarray, m: int, newest: int, count: int
+) -> tuple[int, float, float, float]:
+    """Module m's fresh samples among the ``count`` buffered back from ``newest``: how many,
+    and the sums of their three axes."""
+    n = buf_acc.shape[0]
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    c = 0
+    for k in range(count):
+        i = (newest - k) % n
+        if fresh_acc[i, m]:
+            s0 += buf_acc[i, m, 0]
+            s1 += buf_acc[i, m, 1]
+            s2 += buf_acc[i, m, 2]
+            c += 1
+    return c, s0, s1, s2
+
+
+@njit(cache=True)
 def rest_step(
     buf_ole: np.ndarray,
     buf_acc: np.ndarray,
@@ -80,17 +101,7 @@ def rest_step(
                 exit_now = True
     for m in range(n_acc):
         if ok_acc[m] and filled > 1:
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            c = 0
-            for k in range(filled - 1):
-                i = (prev - k) % n
-                if fresh_acc[i, m]:
-                    s0 += buf_acc[i, m, 0]
-                    s1 += buf_acc[i, m, 1]
-                    s2 += buf_acc[i, m, 2]
-                    c += 1
+            c, s0, s1, s2 = _fresh_sums(buf_acc, fresh_acc, m, prev, filled - 1)
             if c > 0:
                 d0 = z_acc[m, 0] - s0 / c
                 d1 = z_acc[m, 1] - s1 / c
@@ -144,17 +155,7 @@ def rest_step(
             stat = max(stat, abs(num / den) / thr[0])
             counted += 1
     for m in range(n_acc):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        c = 0
-        for k in range(filled):
-            i = (pos - k) % n
-            if fresh_acc[i, m]:
-                s0 += buf_acc[i, m, 0]
-                s1 += buf_acc[i, m, 1]
-                s2 += buf_acc[i, m, 2]
-                c += 1
+        c, s0, s1, s2 = _fresh_sums(buf_acc, fresh_acc, m, pos, filled)
         if 2 * c < filled:
             continue
         s0 /= c
