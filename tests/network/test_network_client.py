@@ -130,7 +130,8 @@ def test_dead_node_is_reported(tmp_path: Path) -> None:
     ns = stats.nodes[2]
     assert not ns.alive and ns.went_silent >= 1 and ns.silent_s > 0.5
     assert ns.unanswered + ns.pending == net.fault_log.ignored_dead[2] > 50
-    assert max(s.t for s in samples if s.reply.node == 2) < 0.4
+    # nothing from it after its death (on a loaded host it may not have replied before it)
+    assert max((s.t for s in samples if s.reply.node == 2), default=0.0) < 0.4
     assert stats.nodes[1].alive and stats.nodes[3].alive
     assert stats.nodes[1].received == stats.nodes[1].sent
 
